@@ -1,0 +1,217 @@
+"""One pedestrian braking run: the paper's test, headless.
+
+The car rolls at the test speed towards a standing pedestrian; the driver holds the speed until the
+nested PD controller brakes; the run ends 1 s after the car stops, at the first contact with the
+pedestrian (Euro NCAP's end condition), or at ``max_time_s``.
+
+Distances (all along the road, +x):
+``gap_m`` — sensor mount to the pedestrian's centre (the paper's measure and the controller's input);
+``bumper_gap_m`` — front bumper to the pedestrian's near face (negative once they overlap).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Literal, Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from controllers.dbw import CmdType, DbwCommand, PedalCommand
+from controllers.longitudinal import LongitudinalConfig, LongitudinalPD
+from twin.driver import SpeedHoldDriver
+from twin.scene.compose import PedestrianPlacement, SceneSpec
+from twin.scene.pedestrian import ADULT
+from twin.scene.road import StraightRoad
+from twin.sensors.range import NoisyRange, NoisyRangeParams, TruthRange
+from twin.sim import Twin, TwinConfig
+from twin.vehicle.spec import LENGTH_M, WIDTH_M
+from twin.vehicle.tire import SURFACES
+
+TRACE_COLUMNS = (
+    "time_s", "position_m", "speed_mps", "accel_mps2", "gap_m", "measured_gap_m", "bumper_gap_m",
+    "reference_speed_mps", "force_n", "brake_pedal", "brake_torque_cmd_nm", "brake_torque_nm",
+    "throttle_pedal", "throttle_fraction", "pitch_rad",
+    "wheel_speed_fl_rad_s", "wheel_speed_fr_rad_s", "wheel_speed_rl_rad_s", "wheel_speed_rr_rad_s",
+)
+"""Columns of ``trace.csv`` (units in the names)."""
+
+STOPPED_SPEED_MPS = 0.02
+"""Speed below which the car counts as stopped, m/s."""
+
+
+class BrakeScenario(BaseModel):
+    """Configuration of one braking run (unknown keys are errors)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    speed_mps: float = Field(8.13, gt=0.0, le=40.0, description="test speed, m/s")
+    pedestrian_distance_m: float = Field(30.0, gt=0.0, le=200.0,
+                                         description="sensor mount to pedestrian at start, m")
+    stop_distance_m: float = Field(5.0, ge=0.0, le=50.0, description="safety distance kept, m")
+    perception: Literal["truth", "noisy"] = "truth"
+    seed: int = Field(0, ge=0, le=2**32 - 1)
+    kp: float = Field(0.8, gt=0.0, le=10.0, description="outer proportional gain, 1/s")
+    kd: float = Field(0.1, ge=0.0, le=10.0, description="outer derivative gain")
+    k: float = Field(10_000.0, gt=0.0, le=1e6, description="inner gain, N·s/m")
+    pedestrian_in_path: bool = False
+    ideal: bool = False
+    surface: Literal["dry", "wet", "snow", "ice"] = "dry"
+    derivative: Literal["ego_speed", "distance_rate"] = "ego_speed"
+    max_time_s: float = Field(60.0, gt=0.0, le=600.0)
+    timestep_s: float = Field(0.002, gt=0.0, le=0.01, description="physics step, s")
+    control_period_s: float = Field(0.02, gt=0.0, le=0.2, description="controller period, s (DBW 50 Hz)")
+    trace_period_s: float = Field(0.01, gt=0.0, le=0.01, description="trace sample period, s (≥ 100 Hz)")
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> "BrakeScenario":
+        if self.stop_distance_m >= self.pedestrian_distance_m:
+            raise ValueError(f"stop_distance_m={self.stop_distance_m} must be less than "
+                             f"pedestrian_distance_m={self.pedestrian_distance_m}")
+        for name, period in (("control_period_s", self.control_period_s), ("trace_period_s", self.trace_period_s)):
+            ratio = period / self.timestep_s
+            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+                raise ValueError(f"{name}={period} must be an integer multiple of timestep_s={self.timestep_s}")
+        ratio = self.control_period_s / self.trace_period_s
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(f"control_period_s={self.control_period_s} must be an integer multiple of "
+                             f"trace_period_s={self.trace_period_s}")
+        return self
+
+
+def scene_for(cfg: BrakeScenario) -> TwinConfig:
+    """The twin configuration a braking run needs (one pedestrian, a road long enough)."""
+    road = StraightRoad(length_m=max(150.0, cfg.pedestrian_distance_m + 100.0), start_x_m=-50.0)
+    scene = SceneSpec(road=road, pedestrians=(PedestrianPlacement(cfg.pedestrian_distance_m, 0.0),),
+                      timestep_s=cfg.timestep_s)
+    return TwinConfig(scene=scene, surface=cfg.surface, ideal=cfg.ideal)
+
+
+@dataclass
+class BrakeRun:
+    """Result of :func:`run_brake`: the trace (one row per sample) and the run's events."""
+
+    config: BrakeScenario
+    trace: np.ndarray
+    pedestrian_xy_m: tuple[float, float]
+    brake_onset_time_s: Optional[float]
+    stop_time_s: Optional[float]
+    collision: bool
+    impact_speed_mps: float
+    contact_time_s: Optional[float]
+    end_reason: str
+    wall_time_s: float
+    mass_kg: float
+    effective_mass_kg: float
+
+    def column(self, name: str) -> np.ndarray:
+        """One trace column by name."""
+        return self.trace[:, TRACE_COLUMNS.index(name)]
+
+
+def footprints_overlap(car_xy, car_yaw: float, ped_xy, ped_depth: float, ped_width: float) -> bool:
+    """Whether the car's footprint rectangle overlaps the pedestrian's (road-aligned) rectangle."""
+    c, s = math.cos(car_yaw), math.sin(car_yaw)
+    car_axes = ((c, s), (-s, c))
+    car_half = (0.5 * LENGTH_M, 0.5 * WIDTH_M)
+    ped_axes = ((1.0, 0.0), (0.0, 1.0))
+    ped_half = (0.5 * ped_depth, 0.5 * ped_width)
+    d = (ped_xy[0] - car_xy[0], ped_xy[1] - car_xy[1])
+    for ax in car_axes + ped_axes:
+        dist = abs(d[0] * ax[0] + d[1] * ax[1])
+        r_car = sum(h * abs(a[0] * ax[0] + a[1] * ax[1]) for h, a in zip(car_half, car_axes))
+        r_ped = sum(h * abs(a[0] * ax[0] + a[1] * ax[1]) for h, a in zip(ped_half, ped_axes))
+        if dist > r_car + r_ped:
+            return False
+    return True
+
+
+def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
+    """Run one braking test; ``twin`` may be reused across runs with the same :func:`scene_for`."""
+    twin = twin or Twin(scene_for(cfg))
+    wall0 = time.perf_counter()
+    if abs(twin.dt - cfg.timestep_s) > 1e-12:
+        raise ValueError(f"twin timestep {twin.dt} differs from timestep_s={cfg.timestep_s}")
+    twin.reset(speed_mps=cfg.speed_mps)
+    mount0 = twin.mount_pos()
+    ped_x = float(mount0[0] + cfg.pedestrian_distance_m)
+    ped_y = 0.0 if cfg.pedestrian_in_path else float(mount0[1])
+    twin.place_mocap("pedestrian_0/", ped_x, ped_y)
+    target = ADULT
+    # where the car's centre sits relative to the chassis origin (footprint for collisions)
+    body_centre_offset = 0.5 * (twin.front_bumper_pos()[0] + twin.rear_bumper_pos()[0]) - twin.chassis_pos()[0]
+
+    ctl = LongitudinalPD(LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,
+                                            wheel_radius_m=twin.wheel_radius_m, derivative=cfg.derivative,
+                                            output="torque" if cfg.ideal else "pedal"))
+    sensor = NoisyRange(NoisyRangeParams(), seed=cfg.seed) if cfg.perception == "noisy" else TruthRange()
+    veh = twin.config.vehicle
+    resist_n = (0.0 if cfg.ideal else veh.aero.drag_coeff_n_s2_m2 * cfg.speed_mps ** 2
+                + veh.tire.rolling_resistance * twin.total_mass_kg * 9.81)
+    ff = resist_n * twin.wheel_radius_m / veh.powertrain.max_wheel_torque_nm
+    driver = SpeedHoldDriver(cfg.speed_mps, feedforward_fraction=ff)
+
+    steps_per_trace = int(round(cfg.trace_period_s / cfg.timestep_s))
+    traces_per_control = int(round(cfg.control_period_s / cfg.trace_period_s))
+    n_max = int(math.ceil(cfg.max_time_s / cfg.trace_period_s)) + 1
+    rows = np.full((n_max, len(TRACE_COLUMNS)), np.nan)
+    act = twin.actuation
+    onset = stop_t = contact_t = None
+    collision = False
+    impact = 0.0
+    end_reason = "timeout"
+    out = None
+    measured = math.nan
+    pedal = 0.0
+    n = 0
+    x_mount0 = mount0[0]
+    while True:
+        t = twin.time_s
+        mount = twin.mount_pos()
+        gap = ped_x - mount[0]
+        speed = twin.speed_mps
+        if n % traces_per_control == 0:
+            meas = sensor.poll(t, gap)
+            measured = meas.distance_m if meas is not None else math.nan
+            out = ctl.update(meas, speed)
+            if out.braking:
+                driver.release()
+                if onset is None:
+                    onset = t
+            throttle = driver.update(speed, cfg.control_period_s)
+            cmd = DbwCommand(brake=out.command.brake, throttle=throttle if driver.active else out.command.throttle)
+            twin.command(cmd)
+            pedal = cmd.brake.value if cmd.brake.cmd_type == CmdType.PEDAL else 0.0
+            throttle_pedal = cmd.throttle.value if cmd.throttle.cmd_type == CmdType.PEDAL else 0.0
+        bumper = twin.front_bumper_pos()
+        bumper_gap = ped_x - 0.5 * target.depth_m - bumper[0]
+        wheels = twin.wheel_speeds_rad_s()
+        rows[n, :] = (t, mount[0] - x_mount0, speed, math.nan, gap, measured, bumper_gap, out.reference_speed_mps,
+                      out.force_n, pedal, act.brake_request_nm, act.brake_torque_nm, throttle_pedal,
+                      act.throttle_fraction, twin.pitch_rad, wheels[0], wheels[1], wheels[2], wheels[3])
+        n += 1
+        if bumper_gap < 1.0:
+            chassis = twin.chassis_pos()
+            yaw = twin.yaw_rad
+            centre = (chassis[0] + body_centre_offset * math.cos(yaw), chassis[1] + body_centre_offset * math.sin(yaw))
+            if footprints_overlap(centre, yaw, (ped_x, ped_y), target.depth_m, target.width_m):
+                collision, impact, contact_t, end_reason = True, abs(speed), t, "collision"
+                break
+        if stop_t is None and t > 0.0 and abs(speed) < STOPPED_SPEED_MPS:
+            stop_t = t
+        if stop_t is not None and t - stop_t >= 1.0:
+            end_reason = "stopped"
+            break
+        if gap < -LENGTH_M:
+            end_reason = "passed"
+            break
+        if n >= n_max:
+            break
+        twin.step(steps_per_trace)
+    trace = rows[:n]
+    speed_col = trace[:, TRACE_COLUMNS.index("speed_mps")]
+    trace[:, TRACE_COLUMNS.index("accel_mps2")] = (np.gradient(speed_col, cfg.trace_period_s)
+                                                   if n > 1 else 0.0)
+    return BrakeRun(cfg, trace, (ped_x, ped_y), onset, stop_t, collision, impact, contact_t, end_reason,
+                    time.perf_counter() - wall0, twin.total_mass_kg, twin.effective_mass_kg)
