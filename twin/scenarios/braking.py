@@ -30,7 +30,8 @@ from twin.vehicle.spec import LENGTH_M, WIDTH_M
 from twin.vehicle.tire import SURFACES
 
 TRACE_COLUMNS = (
-    "time_s", "position_m", "speed_mps", "accel_mps2", "gap_m", "measured_gap_m", "bumper_gap_m",
+    "time_s", "position_m", "speed_mps", "accel_mps2", "gap_m", "measured_gap_m", "measurement_stamp_s",
+    "bumper_gap_m",
     "reference_speed_mps", "force_n", "brake_pedal", "brake_torque_cmd_nm", "brake_torque_nm",
     "throttle_pedal", "throttle_fraction", "pitch_rad",
     "wheel_speed_fl_rad_s", "wheel_speed_fr_rad_s", "wheel_speed_rl_rad_s", "wheel_speed_rr_rad_s",
@@ -162,8 +163,8 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
     impact = 0.0
     end_reason = "timeout"
     out = None
-    measured = math.nan
-    pedal = 0.0
+    measured = stamp = math.nan
+    pedal = throttle_pedal = 0.0
     n = 0
     x_mount0 = mount0[0]
     while True:
@@ -174,6 +175,7 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
         if n % traces_per_control == 0:
             meas = sensor.poll(t, gap)
             measured = meas.distance_m if meas is not None else math.nan
+            stamp = meas.stamp_s if meas is not None else math.nan
             out = ctl.update(meas, speed)
             if out.braking:
                 driver.release()
@@ -187,7 +189,7 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
         bumper = twin.front_bumper_pos()
         bumper_gap = ped_x - 0.5 * target.depth_m - bumper[0]
         wheels = twin.wheel_speeds_rad_s()
-        rows[n, :] = (t, mount[0] - x_mount0, speed, math.nan, gap, measured, bumper_gap, out.reference_speed_mps,
+        rows[n, :] = (t, mount[0] - x_mount0, speed, math.nan, gap, measured, stamp, bumper_gap, out.reference_speed_mps,
                       out.force_n, pedal, act.brake_request_nm, act.brake_torque_nm, throttle_pedal,
                       act.throttle_fraction, twin.pitch_rad, wheels[0], wheels[1], wheels[2], wheels[3])
         n += 1

@@ -36,7 +36,8 @@ class BrakeParams:
         Pure delay from command to the start of the torque response, s. Assumed 0.10 (no authoritative
         figure; 0.1–0.3 s is typical, ``pedestrian_aeb_protocols.md``). 0 allowed.
     lag_s : float
-        First-order time constant of the hydraulic torque build-up, s. Assumed 0.15. 0 allowed
+        First-order time constant of the hydraulic torque build-up, s. Assumed 0.05 (with the dead time,
+        95 % of a step in 0.25 s, inside the reference's 0.1–0.3 s). 0 allowed
         (torque follows the delayed request immediately).
     front_share : float
         Fraction of the brake torque on the front axle. Assumed 0.70 (typical front bias).
@@ -45,7 +46,7 @@ class BrakeParams:
     """
 
     dead_time_s: float = 0.10
-    lag_s: float = 0.15
+    lag_s: float = 0.05
     front_share: float = 0.70
     max_torque_nm: float = BRAKE_TORQUE_MAX_NM
 
