@@ -5,6 +5,7 @@ The tables are the piecewise-linear characterisation published in Dataspeed's ``
 """
 from __future__ import annotations
 
+import bisect
 import enum
 import math
 from dataclasses import dataclass
@@ -54,9 +55,26 @@ class DbwInputError(ValueError):
     """A drive-by-wire command value is out of its allowed range."""
 
 
+def _interp(x: float, xs: tuple, ys: tuple) -> float:
+    """Piecewise-linear interpolation clamped at both ends (scalar, cheap: called every control tick)."""
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[-1]:
+        return ys[-1]
+    i = bisect.bisect_right(xs, x)
+    x0, x1, y0, y1 = xs[i - 1], xs[i], ys[i - 1], ys[i]
+    return y0 + (y1 - y0) * (x - x0) / (x1 - x0)
+
+
+_BRAKE_P = tuple(BRAKE_PEDAL_TABLE.tolist())
+_BRAKE_T = tuple(BRAKE_TORQUE_TABLE_NM.tolist())
+_THROTTLE_P = tuple(THROTTLE_PEDAL_TABLE.tolist())
+_THROTTLE_F = tuple(THROTTLE_FRACTION_TABLE.tolist())
+
+
 def brake_torque_from_pedal(pedal: float) -> float:
     """Brake torque (N·m, whole car) for a pedal fraction, clamped at the table ends."""
-    return float(np.interp(pedal, BRAKE_PEDAL_TABLE, BRAKE_TORQUE_TABLE_NM))
+    return _interp(float(pedal), _BRAKE_P, _BRAKE_T)
 
 
 def brake_pedal_from_torque(torque_nm: float) -> float:
@@ -66,20 +84,18 @@ def brake_pedal_from_torque(torque_nm: float) -> float:
     request is a continuous step away from it; torques above the table end clamp to its first
     maximum (0.326).
     """
-    t = float(np.clip(torque_nm, 0.0, BRAKE_TORQUE_MAX_NM))
     # rising part: from the last zero point (index 1) to the first maximum (index 10)
-    return float(np.interp(t, BRAKE_TORQUE_TABLE_NM[1:11], BRAKE_PEDAL_TABLE[1:11]))
+    return _interp(float(torque_nm), _BRAKE_T[1:11], _BRAKE_P[1:11])
 
 
 def throttle_fraction_from_pedal(pedal: float) -> float:
     """Drive-demand fraction (0–1) for a throttle pedal fraction, clamped at the table ends."""
-    return float(np.interp(pedal, THROTTLE_PEDAL_TABLE, THROTTLE_FRACTION_TABLE))
+    return _interp(float(pedal), _THROTTLE_P, _THROTTLE_F)
 
 
 def throttle_pedal_from_fraction(fraction: float) -> float:
     """Throttle pedal fraction for a drive-demand fraction (inverse table); 0 maps to 0.150."""
-    f = float(np.clip(fraction, 0.0, 1.0))
-    return float(np.interp(f, THROTTLE_FRACTION_TABLE, THROTTLE_PEDAL_TABLE))
+    return _interp(float(fraction), _THROTTLE_F, _THROTTLE_P)
 
 
 def _check(name: str, value: float, lo: float, hi: float) -> float:

@@ -96,7 +96,7 @@ def bench_group() -> None:
 
 @bench_group.command("physics")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSON file to write.")
-@click.option("--runs", type=Bounded(1, 100, integer=True), default=5, show_default=True,
+@click.option("--runs", type=Bounded(1, 100, integer=True), default=7, show_default=True,
               help="Timed repetitions of the paper scenario.")
 def bench_physics_cmd(out, runs) -> None:
     """Real-time factor of the paper scenario and its overhead over a raw mj_step loop."""

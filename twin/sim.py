@@ -15,9 +15,10 @@ from dm_control import mjcf
 
 from controllers.dbw import DbwCommand
 from twin.scene.compose import CAR_PREFIX, SceneSpec, build_scene
-from twin.vehicle.actuation import DbwActuation, advance_actuators
+from twin.vehicle.actuation import DbwActuation
+from twin.vehicle.step import N_STATE_FIELDS, read_state, vehicle_step
 from twin.vehicle.spec import STEERING_RATIO, WHEELS, VehicleSpec
-from twin.vehicle.tire import N_DIAG, SurfaceParams, corner_kernel, kernel_params, surface
+from twin.vehicle.tire import D_FZ, N_DIAG, SurfaceParams, cornering_stiffness_n_per_rad, kernel_params, surface
 
 _SENSORS_PER_CORNER = ("hub_pos", "hub_vel", "hub_heading", "spin_rate", "normal_load")
 
@@ -75,6 +76,8 @@ class Twin:
         self._mount_site = m.site(f"{p}sensor_mount").id
         self._bumper_site = m.site(f"{p}front_bumper").id
         self._rear_bumper_site = m.site(f"{p}rear_bumper").id
+        self.body_centre_offset_m = float(0.5 * (m.site_pos[self._bumper_site][0] + m.site_pos[self._rear_bumper_site][0]))
+        """Forward offset of the body outline's centre from the chassis origin, m."""
         self._steer_act = np.array([m.actuator(f"{p}steer_{w}").id for w in ("fl", "fr")], dtype=np.int64)
         veh = config.vehicle
         self.wheel_radius_m = veh.tire.radius_m
@@ -84,7 +87,13 @@ class Twin:
         self._sd = self.data.sensordata
         self._xfrc = self.data.xfrc_applied
         self._qfrc = self.data.qfrc_applied
+        self._state = np.zeros(N_STATE_FIELDS)
+        self._state_ix = np.array([self._chassis, self._mount_site, self._bumper_site, self._rear_bumper_site,
+                                   self._com_adr, *self._spin_dofs], dtype=np.int64)
+        self._run = self._make_stepper()
         self._settled_qpos = self._settle(config.settle_s)
+        self.static_loads_n = self.diag[:, D_FZ].copy()
+        """Tire normal loads (N, FL FR RL RR) of the settled car at rest."""
         self.time_s = 0.0
 
     # ----------------------------------------------------------------------------- set-up
@@ -92,8 +101,7 @@ class Twin:
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
         self.actuation.reset(brake_torque_nm=1000.0)
-        for _ in range(int(round(seconds / self.dt))):
-            self._step()
+        self._run(int(round(seconds / self.dt)))
         return d.qpos.copy()
 
     def reset(self, speed_mps: float = 0.0, x_m: float = 0.0) -> None:
@@ -125,22 +133,35 @@ class Twin:
         road_wheel = cmd.steering_wheel_angle_rad / STEERING_RATIO
         self.data.ctrl[self._steer_act] = road_wheel
 
-    def _step(self) -> None:
+    def _make_stepper(self):
+        """A closure running ``n`` physics steps with everything it touches bound to locals."""
         m, d = self.model, self.data
-        mujoco.mj_step1(m, d)
+        step1, step2, kernel = mujoco.mj_step1, mujoco.mj_step2, vehicle_step
         act = self.actuation
-        advance_actuators(act.state, act.ring, act.params, self._sd[self._com_adr], act.brake_nm, act.drive_nm)
-        corner_kernel(self._sd, self._sensor_adr, self._spin_inertia, act.drive_nm, act.brake_nm, self._params,
-                      self._wheel_bodies, self._spin_dofs, self._chassis, self._com_adr, self._xfrc, self._qfrc,
-                      self.diag)
-        mujoco.mj_step2(m, d)
+        args = (self._sd, self._sensor_adr, self._spin_inertia, self._params, self._wheel_bodies, self._spin_dofs,
+                self._chassis, self._com_adr, act.state, act.ring, act.params, act.brake_nm, act.drive_nm,
+                self._xfrc, self._qfrc, self.diag)
+
+        def run(n: int) -> None:
+            for _ in range(n):
+                step1(m, d)
+                kernel(*args)
+                step2(m, d)
+        return run
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps."""
-        step = self._step
-        for _ in range(n):
-            step()
+        self._run(n)
         self.time_s += n * self.dt
+
+    def read_state(self) -> np.ndarray:
+        """Pose, speed, site positions and wheel spin rates in one array (fields ``twin.vehicle.step.ST_*``).
+
+        The array is reused: copy it to keep a value past the next call.
+        """
+        d = self.data
+        read_state(d.xpos, d.xmat, d.site_xpos, d.qvel, self._sd, self._state_ix, self._state)
+        return self._state
 
     # ----------------------------------------------------------------------------- state
     @property
@@ -181,6 +202,12 @@ class Twin:
     def wheel_speeds_rad_s(self) -> np.ndarray:
         """Spin rates of the four wheels (FL, FR, RL, RR), rad/s."""
         return self.data.qvel[self._spin_dofs].copy()
+
+    def axle_cornering_stiffness_n_per_rad(self) -> tuple[float, float]:
+        """Front and rear axle cornering stiffness (two tires each) at the static loads, N/rad."""
+        tire = self.config.vehicle.tire
+        c = [cornering_stiffness_n_per_rad(fz, self.surface, tire) for fz in self.static_loads_n]
+        return c[0] + c[1], c[2] + c[3]
 
     @property
     def total_mass_kg(self) -> float:

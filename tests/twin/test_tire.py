@@ -27,3 +27,11 @@ def test_cornering_stiffness_formula():
     assert c == pytest.approx(10.0 * 1.9 * 1.0 * 4000.0)
     # load sensitivity: stiffness per newton of load falls with load
     assert cornering_stiffness_n_per_rad(6000.0, dry) / 6000.0 < c / 4000.0
+
+
+def test_twin_axle_cornering_stiffness_uses_simulated_static_loads(paper_twin):
+    loads = paper_twin.static_loads_n
+    assert loads.sum() == pytest.approx(1725.0 * 9.81, rel=0.002)
+    assert loads[0] / loads.sum() * 2 == pytest.approx(0.57, abs=0.005)
+    cf, cr = paper_twin.axle_cornering_stiffness_n_per_rad()
+    assert cf == pytest.approx(179_451, rel=0.01) and cr == pytest.approx(139_668, rel=0.01)

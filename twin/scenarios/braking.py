@@ -26,7 +26,10 @@ from twin.scene.pedestrian import ADULT
 from twin.scene.road import StraightRoad
 from twin.sensors.range import NoisyRange, NoisyRangeParams, TruthRange
 from twin.sim import Twin, TwinConfig
+from twin.vehicle.actuation import S_BRAKE, S_BRAKE_REQ, S_THROTTLE
 from twin.vehicle.spec import LENGTH_M, WIDTH_M
+from twin.vehicle.step import (ST_BUMPER_X, ST_CHASSIS_X, ST_CHASSIS_Y, ST_MOUNT_X, ST_PITCH, ST_SPEED,
+                               ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR, ST_YAW)
 from twin.vehicle.tire import SURFACES
 
 TRACE_COLUMNS = (
@@ -140,8 +143,6 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
     ped_y = 0.0 if cfg.pedestrian_in_path else float(mount0[1])
     twin.place_mocap("pedestrian_0/", ped_x, ped_y)
     target = ADULT
-    # where the car's centre sits relative to the chassis origin (footprint for collisions)
-    body_centre_offset = 0.5 * (twin.front_bumper_pos()[0] + twin.rear_bumper_pos()[0]) - twin.chassis_pos()[0]
 
     ctl = LongitudinalPD(LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,
                                             wheel_radius_m=twin.wheel_radius_m, derivative=cfg.derivative,
@@ -166,37 +167,38 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
     measured = stamp = math.nan
     pedal = throttle_pedal = 0.0
     n = 0
-    x_mount0 = mount0[0]
+    x_mount0 = float(mount0[0])
+    half_depth = 0.5 * target.depth_m
+    state = twin.read_state()
     while True:
         t = twin.time_s
-        mount = twin.mount_pos()
-        gap = ped_x - mount[0]
-        speed = twin.speed_mps
+        gap = ped_x - state[ST_MOUNT_X]
+        speed = state[ST_SPEED]
         if n % traces_per_control == 0:
             meas = sensor.poll(t, gap)
-            measured = meas.distance_m if meas is not None else math.nan
-            stamp = meas.stamp_s if meas is not None else math.nan
+            if meas is not None:
+                measured, stamp = meas.distance_m, meas.stamp_s
             out = ctl.update(meas, speed)
             if out.braking:
                 driver.release()
                 if onset is None:
                     onset = t
-            throttle = driver.update(speed, cfg.control_period_s)
-            cmd = DbwCommand(brake=out.command.brake, throttle=throttle if driver.active else out.command.throttle)
+            throttle = driver.update(speed, cfg.control_period_s) if driver.active else out.command.throttle
+            cmd = DbwCommand(brake=out.command.brake, throttle=throttle)
             twin.command(cmd)
             pedal = cmd.brake.value if cmd.brake.cmd_type == CmdType.PEDAL else 0.0
             throttle_pedal = cmd.throttle.value if cmd.throttle.cmd_type == CmdType.PEDAL else 0.0
-        bumper = twin.front_bumper_pos()
-        bumper_gap = ped_x - 0.5 * target.depth_m - bumper[0]
-        wheels = twin.wheel_speeds_rad_s()
-        rows[n, :] = (t, mount[0] - x_mount0, speed, math.nan, gap, measured, stamp, bumper_gap, out.reference_speed_mps,
-                      out.force_n, pedal, act.brake_request_nm, act.brake_torque_nm, throttle_pedal,
-                      act.throttle_fraction, twin.pitch_rad, wheels[0], wheels[1], wheels[2], wheels[3])
+        bumper_gap = ped_x - half_depth - state[ST_BUMPER_X]
+        act_state = act.state
+        rows[n] = (t, state[ST_MOUNT_X] - x_mount0, speed, math.nan, gap, measured, stamp, bumper_gap,
+                   out.reference_speed_mps, out.force_n, pedal, act_state[S_BRAKE_REQ], act_state[S_BRAKE],
+                   throttle_pedal, act_state[S_THROTTLE], state[ST_PITCH], state[ST_WHEEL_FL],
+                   state[ST_WHEEL_FR], state[ST_WHEEL_RL], state[ST_WHEEL_RR])
         n += 1
         if bumper_gap < 1.0:
-            chassis = twin.chassis_pos()
-            yaw = twin.yaw_rad
-            centre = (chassis[0] + body_centre_offset * math.cos(yaw), chassis[1] + body_centre_offset * math.sin(yaw))
+            yaw = state[ST_YAW]
+            off = twin.body_centre_offset_m
+            centre = (state[ST_CHASSIS_X] + off * math.cos(yaw), state[ST_CHASSIS_Y] + off * math.sin(yaw))
             if footprints_overlap(centre, yaw, (ped_x, ped_y), target.depth_m, target.width_m):
                 collision, impact, contact_t, end_reason = True, abs(speed), t, "collision"
                 break
@@ -211,6 +213,7 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
         if n >= n_max:
             break
         twin.step(steps_per_trace)
+        state = twin.read_state()
     trace = rows[:n]
     speed_col = trace[:, TRACE_COLUMNS.index("speed_mps")]
     trace[:, TRACE_COLUMNS.index("accel_mps2")] = (np.gradient(speed_col, cfg.trace_period_s)
