@@ -14,6 +14,7 @@ import numpy as np
 from dm_control import mjcf
 
 from controllers.dbw import DbwCommand
+from twin.actors import Pedestrians, Props
 from twin.scene.compose import CAR_PREFIX, SceneSpec, build_scene
 from twin.vehicle.actuation import DbwActuation
 from twin.vehicle.step import N_STATE_FIELDS, read_state, vehicle_step
@@ -91,6 +92,8 @@ class Twin:
         self._state_ix = np.array([self._chassis, self._mount_site, self._bumper_site, self._rear_bumper_site,
                                    self._com_adr, *self._spin_dofs], dtype=np.int64)
         self._run = self._make_stepper()
+        self.pedestrians = Pedestrians(m, self.data, config.scene.pedestrian_specs())
+        self.props = Props(m, self.data, config.scene.props)
         self._settled_qpos = self._settle(config.settle_s)
         self.static_loads_n = self.diag[:, D_FZ].copy()
         """Tire normal loads (N, FL FR RL RR) of the settled car at rest."""
@@ -116,15 +119,11 @@ class Twin:
         self._xfrc[:] = 0.0
         self._qfrc[:] = 0.0
         self.actuation.reset()
+        self.pedestrians.update(0.0)
+        for i, prop in enumerate(self.props.specs):
+            self.props.place(i, prop.x_m, prop.y_m, prop.yaw_rad)
         mujoco.mj_forward(m, d)
         self.time_s = 0.0
-
-    def place_mocap(self, body_name: str, x_m: float, y_m: float, z_m: float = 0.0) -> None:
-        """Move a mocap body (a pedestrian's attachment frame, e.g. ``"pedestrian_0/"``) to world (x, y, z)."""
-        mocap_id = self.model.body(body_name).mocapid[0]
-        if mocap_id < 0:
-            raise ValueError(f"body {body_name!r} is not a mocap body")
-        self.data.mocap_pos[mocap_id] = (x_m, y_m, z_m)
 
     # ----------------------------------------------------------------------------- stepping
     def command(self, cmd: DbwCommand) -> None:

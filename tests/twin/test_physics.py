@@ -8,7 +8,7 @@ import pytest
 
 from controllers.dbw import CmdType, DbwCommand, PedalCommand
 from twin.scene.compose import SceneSpec
-from twin.scene.road import StraightRoad
+from twin.scene.road import RoadSpec
 from twin.sim import Twin, TwinConfig
 from twin.vehicle.actuation import BrakeParams
 from twin.vehicle.spec import VehicleSpec
@@ -28,7 +28,7 @@ def _run_until_stopped(tw: Twin, max_s: float) -> None:
 def test_locked_wheel_stop_distance(name, speed):
     """Full DBW brake torque locks all four wheels on snow and ice: d ≈ v²/(2·μ·g)."""
     spec = VehicleSpec(brake=BrakeParams(dead_time_s=0.0, lag_s=0.0))
-    tw = Twin(TwinConfig(scene=SceneSpec(road=StraightRoad(length_m=50)), vehicle=spec, surface=name))
+    tw = Twin(TwinConfig(scene=SceneSpec(road=RoadSpec(length_m=50)), vehicle=spec, surface=name))
     tw.reset(speed_mps=speed)
     tw.command(DbwCommand(brake=PedalCommand(CmdType.TORQUE, 3412.0)))
     x0 = tw.chassis_pos()[0]
@@ -47,7 +47,7 @@ def test_locked_wheel_stop_distance(name, speed):
 
 
 def test_coast_down_matches_drag_and_rolling_resistance():
-    tw = Twin(TwinConfig(scene=SceneSpec(road=StraightRoad(length_m=50))))
+    tw = Twin(TwinConfig(scene=SceneSpec(road=RoadSpec(length_m=50))))
     v0, duration = 25.0, 30.0
     tw.reset(speed_mps=v0)
     tw.step(int(duration / tw.dt))
@@ -92,7 +92,7 @@ def test_brake_dead_time_and_lag(paper_twin):
 
 def test_zero_lag_and_dead_time_follow_the_command_at_once():
     spec = VehicleSpec(brake=BrakeParams(dead_time_s=0.0, lag_s=0.0))
-    tw = Twin(TwinConfig(scene=SceneSpec(road=StraightRoad(length_m=50)), vehicle=spec))
+    tw = Twin(TwinConfig(scene=SceneSpec(road=RoadSpec(length_m=50)), vehicle=spec))
     tw.reset(speed_mps=5.0)
     tw.command(DbwCommand(brake=PedalCommand(CmdType.PEDAL, 0.283)))
     tw.step(1)

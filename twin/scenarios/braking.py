@@ -23,7 +23,8 @@ from controllers.longitudinal import LongitudinalConfig, LongitudinalPD
 from twin.driver import SpeedHoldDriver
 from twin.scene.compose import PedestrianPlacement, SceneSpec
 from twin.scene.pedestrian import ADULT
-from twin.scene.road import StraightRoad
+from twin.scene.pedestrian import Motion
+from twin.scene.road import RoadSpec
 from twin.sensors.range import NoisyRange, NoisyRangeParams, TruthRange
 from twin.sim import Twin, TwinConfig
 from twin.vehicle.actuation import S_BRAKE, S_BRAKE_REQ, S_THROTTLE
@@ -86,7 +87,7 @@ class BrakeScenario(BaseModel):
 
 def scene_for(cfg: BrakeScenario) -> TwinConfig:
     """The twin configuration a braking run needs (one pedestrian, a road long enough)."""
-    road = StraightRoad(length_m=max(150.0, cfg.pedestrian_distance_m + 100.0), start_x_m=-50.0)
+    road = RoadSpec(length_m=max(150.0, cfg.pedestrian_distance_m + 100.0), start_x_m=-50.0)
     scene = SceneSpec(road=road, pedestrians=(PedestrianPlacement(cfg.pedestrian_distance_m, 0.0),),
                       timestep_s=cfg.timestep_s)
     return TwinConfig(scene=scene, surface=cfg.surface, ideal=cfg.ideal)
@@ -141,7 +142,8 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
     mount0 = twin.mount_pos()
     ped_x = float(mount0[0] + cfg.pedestrian_distance_m)
     ped_y = 0.0 if cfg.pedestrian_in_path else float(mount0[1])
-    twin.place_mocap("pedestrian_0/", ped_x, ped_y)
+    twin.pedestrians.set_motion(0, Motion(start=(ped_x, ped_y)))
+    twin.pedestrians.update(0.0)
     target = ADULT
 
     ctl = LongitudinalPD(LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,

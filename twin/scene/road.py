@@ -1,93 +1,219 @@
-"""Road arenas built with ``dm_control.mjcf``: ground, road surface, lane markings, sky, sun.
+"""Roads: geometry (centre line, lanes) and their MJCF arena (textured road mesh, kerbs, sidewalks,
+verge, sky), built with ``dm_control.mjcf``.
 
-World frame: x along the road, y to the left, z up; the ego lane's centre line is y = 0.
+World frame: x along the road at its start, y to the left, z up. The road starts at ``start_x_m`` on
+y = 0 heading +x; a curved road runs straight for ``lead_in_m`` and then turns left (radius > 0) or
+right (radius < 0) on a constant-radius arc. Lateral offsets are measured to the left of the ego lane's
+centre line, so the ego lane is ``[-lane/2, +lane/2]``, the oncoming lane above it and a parking strip
+(beyond the solid edge line) below it. Markings follow US practice (MUTCD): 0.15 m lines, centre line
+dashed 3.05 m on / 9.14 m off, solid edge lines.
+
+The road surface and its markings are one mesh whose texture is drawn here (so any curve is painted
+exactly, with one geom to render).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
+import cv2
+import numpy as np
 from dm_control import mjcf
+
+ROAD_GROUP = 1
+"""Geom group of the road, kerbs, sidewalks and props."""
 
 
 @dataclass(frozen=True)
-class StraightRoad:
-    """A straight two-lane road.
+class RoadSpec:
+    """A two-lane road with a parking strip, kerbs and sidewalks on both sides.
 
     Parameters
     ----------
+    kind : {"straight", "curved"}
+    radius_m : float
+        Curve radius, m (curved roads; > 0 turns left, < 0 right; |R| ≥ 20).
     length_m : float
-        Length of the drawn road, m (physics has an infinite ground plane; this is only visual).
+        Road length along the centre line, m.
+    lead_in_m : float
+        Straight part before the curve starts, m.
     start_x_m : float
-        World x where the road starts, m.
+        World x of the road's start, m.
     lane_width_m : float
-        Lane width, m (3.5–3.7 m on US/EU roads; 3.6 assumed).
-    lanes : int
-        Number of lanes; the ego lane is the rightmost.
-    dash_length_m, dash_gap_m : float
-        Centre-line dashes (US MUTCD: 10 ft dash, 30 ft gap).
-    line_width_m : float
-        Width of the painted lines, m (MUTCD 4–6 in).
+        Lane width, m (3.5–3.7 m allowed).
+    parking_width_m, sidewalk_width_m, kerb_height_m : float
+        Parking strip, sidewalk width and kerb height, m.
+    asphalt_rgb : tuple
+        Base asphalt colour (0–1); markings stay white.
+    seed : int
+        Seed of the asphalt texture's speckle.
     """
 
-    length_m: float = 400.0
+    kind: Literal["straight", "curved"] = "straight"
+    radius_m: float = 300.0
+    length_m: float = 300.0
+    lead_in_m: float = 60.0
     start_x_m: float = -50.0
     lane_width_m: float = 3.6
-    lanes: int = 2
-    dash_length_m: float = 3.05
-    dash_gap_m: float = 9.14
-    line_width_m: float = 0.15
+    parking_width_m: float = 2.4
+    sidewalk_width_m: float = 2.5
+    kerb_height_m: float = 0.15
+    asphalt_rgb: tuple[float, float, float] = (0.23, 0.23, 0.24)
+    seed: int = 0
 
     def __post_init__(self) -> None:
-        checks = (("length_m", self.length_m, 1.0, 20_000.0), ("lane_width_m", self.lane_width_m, 2.5, 5.0),
-                  ("lanes", self.lanes, 1, 6), ("dash_length_m", self.dash_length_m, 0.1, 50.0),
-                  ("dash_gap_m", self.dash_gap_m, 0.1, 100.0), ("line_width_m", self.line_width_m, 0.05, 0.5))
+        if self.kind not in ("straight", "curved"):
+            raise ValueError(f"road kind={self.kind!r}: allowed 'straight', 'curved'")
+        checks = (("length_m", self.length_m, 10.0, 5000.0), ("lane_width_m", self.lane_width_m, 3.5, 3.7),
+                  ("lead_in_m", self.lead_in_m, 0.0, 5000.0), ("parking_width_m", self.parking_width_m, 0.0, 5.0),
+                  ("sidewalk_width_m", self.sidewalk_width_m, 0.0, 10.0),
+                  ("kerb_height_m", self.kerb_height_m, 0.0, 0.4))
         for name, v, lo, hi in checks:
-            if not (math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"road {name}={v!r}: allowed range [{lo}, {hi}]")
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"road {name}={v!r}: allowed range [{lo:g}, {hi:g}]")
         if not math.isfinite(self.start_x_m):
             raise ValueError(f"road start_x_m={self.start_x_m!r}: must be finite")
+        if self.kind == "curved" and not (math.isfinite(self.radius_m) and abs(self.radius_m) >= 20.0):
+            raise ValueError(f"road radius_m={self.radius_m!r}: allowed |radius| ≥ 20 m (sign: left > 0, right < 0)")
+        for c in self.asphalt_rgb:
+            if not 0.0 <= c <= 1.0:
+                raise ValueError(f"road asphalt_rgb={self.asphalt_rgb!r}: each channel in [0, 1]")
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def curvature_1pm(self) -> float:
+        """Signed curvature of the curved part, 1/m (0 for straight roads)."""
+        return 1.0 / self.radius_m if self.kind == "curved" else 0.0
+
+    def centre_pose(self, s_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World (x, y, heading) of the ego-lane centre line at arc length ``s_m`` (array or scalar)."""
+        s = np.asarray(s_m, dtype=float)
+        k = self.curvature_1pm
+        straight = np.minimum(s, self.lead_in_m) if k else s
+        x = self.start_x_m + straight
+        y = np.zeros_like(s)
+        h = np.zeros_like(s)
+        if k:
+            arc = np.maximum(s - self.lead_in_m, 0.0)
+            h = arc * k
+            x = x + np.sin(h) / k
+            y = (1.0 - np.cos(h)) / k
+        return x, y, h
+
+    def point(self, s_m, lateral_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World (x, y, heading) of the point ``lateral_m`` left of the ego-lane centre at ``s_m``."""
+        x, y, h = self.centre_pose(s_m)
+        lat = np.asarray(lateral_m, dtype=float)
+        return x - np.sin(h) * lat, y + np.cos(h) * lat, h
+
+    def to_road(self, x_m: float, y_m: float) -> tuple[float, float]:
+        """(s, lateral) road coordinates of a world point near the road (inverse of :meth:`point`)."""
+        k = self.curvature_1pm
+        s_lead = x_m - self.start_x_m
+        if not k or s_lead <= self.lead_in_m:
+            return float(s_lead), float(y_m)
+        cx, cy = self.start_x_m + self.lead_in_m, 1.0 / k
+        ang = math.atan2((x_m - cx) * math.copysign(1, k), math.copysign(1, k) * (cy - y_m))
+        dist = math.hypot(x_m - cx, y_m - cy)
+        return float(self.lead_in_m + ang / abs(k)), float((abs(1.0 / k) - dist) * math.copysign(1, k))
+
+    @property
+    def edges(self) -> dict[str, float]:
+        """Lateral positions (m, left of the ego-lane centre) of the road's edges and lines."""
+        half = 0.5 * self.lane_width_m
+        return {"right_kerb": -half - self.parking_width_m, "right_edge_line": -half, "centre_line": half,
+                "left_edge_line": half + self.lane_width_m, "left_kerb": half + self.lane_width_m + 0.5}
 
 
-def build_arena(road: StraightRoad, timestep_s: float) -> mjcf.RootElement:
-    """A scene root with options, sky, light, ground and the road drawn on it."""
-    root = mjcf.RootElement(model="mkz_scene")
-    root.option.timestep = timestep_s
-    root.option.integrator = "Euler"
-    root.visual.headlight.ambient = [0.35, 0.35, 0.35]
-    root.visual.map.znear = 0.05
-    root.visual.map.zfar = 600.0
-    root.asset.add("texture", name="sky", type="skybox", builtin="gradient", rgb1=[0.55, 0.7, 0.9],
-                   rgb2=[0.95, 0.97, 1.0], width=256, height=256)
-    root.asset.add("texture", name="grass", type="2d", builtin="checker", rgb1=[0.26, 0.36, 0.17],
-                   rgb2=[0.30, 0.40, 0.20], width=256, height=256, mark="random", random=0.2,
-                   markrgb=[0.35, 0.33, 0.2])
-    root.asset.add("material", name="grass", texture="grass", texrepeat=[400, 400])
-    root.asset.add("material", name="asphalt", rgba=[0.22, 0.22, 0.23, 1], specular=0.1)
-    root.asset.add("material", name="paint_white", rgba=[0.93, 0.93, 0.90, 1], specular=0.2)
-    root.worldbody.add("light", name="sun", directional=True, pos=[0, 0, 50], dir=[0.3, 0.2, -1.0],
-                       diffuse=[0.8, 0.8, 0.78], castshadow=False)
-    # the only collision surface: an infinite plane the tires roll on
-    root.worldbody.add("geom", name="ground", type="plane", size=[0, 0, 1], material="grass",
-                       contype=1, conaffinity=1, condim=3, friction=[0.8, 0.005, 0.0001])
-    road_body = root.worldbody.add("body", name="road")
-    width = road.lanes * road.lane_width_m
-    y_right = -0.5 * road.lane_width_m
-    y_mid = y_right + 0.5 * width
-    x_mid = road.start_x_m + 0.5 * road.length_m
-    visual = dict(contype=0, conaffinity=0, group=1)
-    road_body.add("geom", name="surface", type="box", material="asphalt",
-                  pos=[x_mid, y_mid, 0.001], size=[0.5 * road.length_m, 0.5 * width + 0.3, 0.001], **visual)
-    hw = 0.5 * road.line_width_m
-    for side, y in (("right", y_right + hw), ("left", y_right + width - hw)):
-        road_body.add("geom", name=f"edge_line_{side}", type="box", material="paint_white",
-                      pos=[x_mid, y, 0.0025], size=[0.5 * road.length_m, hw, 0.0005], **visual)
-    period = road.dash_length_m + road.dash_gap_m
-    for lane in range(1, road.lanes):
-        y = y_right + lane * road.lane_width_m
-        n = int(road.length_m // period)
-        for i in range(n):
-            x = road.start_x_m + i * period + 0.5 * road.dash_length_m
-            road_body.add("geom", name=f"dash_{lane}_{i}", type="box", material="paint_white",
-                          pos=[x, y, 0.0025], size=[0.5 * road.dash_length_m, hw, 0.0005], **visual)
-    return root
+DASH_ON_M, DASH_OFF_M, LINE_WIDTH_M = 3.05, 9.14, 0.15
+
+
+def _road_texture(spec: RoadSpec, px_per_m: float = 24.0) -> tuple[np.ndarray, float]:
+    """RGB texture of one dash period of the carriageway (u along the road, v across) and its width (m)."""
+    e = spec.edges
+    lo, hi = e["right_kerb"], e["left_kerb"]
+    width_m = hi - lo
+    period = DASH_ON_M + DASH_OFF_M
+    h_px, w_px = int(round(width_m * px_per_m)), int(round(period * px_per_m))
+    rng = np.random.default_rng(spec.seed)
+    base = np.array(spec.asphalt_rgb) * 255.0
+    tex = base + rng.normal(0.0, 9.0, (h_px, w_px, 1)) + rng.normal(0.0, 3.0, (h_px, w_px, 3))
+    half_line = 0.5 * LINE_WIDTH_M * px_per_m
+
+    def rows(lateral):
+        c = (hi - lateral) * px_per_m  # row 0 is the left edge of the road
+        return slice(int(round(c - half_line)), int(round(c + half_line)))
+
+    paint = np.array([236.0, 236.0, 230.0])
+    tex[rows(e["right_edge_line"]), :] = paint
+    tex[rows(e["left_edge_line"]), :] = paint
+    tex[rows(e["centre_line"]), : int(round(DASH_ON_M * px_per_m))] = paint
+    return np.clip(tex, 0, 255).astype(np.uint8), width_m
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", rgb[:, :, ::-1])
+    if not ok:
+        raise RuntimeError("PNG encoding of a generated texture failed")
+    return buf.tobytes()
+
+
+def _strip_mesh(spec: RoadSpec, lat_lo: float, lat_hi: float, z_lo: float, z_hi: float, u_period: float,
+                step_m: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, texcoords and faces of a surface strip between two lateral offsets (z may differ: a kerb face)."""
+    n = max(2, int(math.ceil(spec.length_m / step_m)) + 1)
+    s = np.linspace(0.0, spec.length_m, n)
+    verts, tcs = [], []
+    for lat, z, v in ((lat_lo, z_lo, 1.0), (lat_hi, z_hi, 0.0)):
+        x, y, _ = spec.point(s, lat)
+        verts.append(np.stack([x, y, np.full_like(s, z)], axis=1))
+        tcs.append(np.stack([s / u_period, np.full_like(s, v)], axis=1))
+    v = np.empty((2 * n, 3))
+    t = np.empty((2 * n, 2))
+    v[0::2], v[1::2] = verts
+    t[0::2], t[1::2] = tcs
+    i = np.arange(n - 1)
+    a, b, c, d = 2 * i, 2 * i + 1, 2 * i + 2, 2 * i + 3
+    faces = np.concatenate([np.stack([a, c, b], 1), np.stack([b, c, d], 1)])
+    return v, t, faces
+
+
+def _add_mesh(root, name, material, verts, tcs, faces, z_offset=0.0):
+    root.asset.add("mesh", name=name, vertex=verts.ravel(), texcoord=tcs.ravel(), face=faces.ravel(),
+                   inertia="shell")
+    root.worldbody.add("geom", name=name, type="mesh", mesh=name, material=material, contype=0, conaffinity=0,
+                       group=ROAD_GROUP, pos=[0, 0, z_offset])
+
+
+def add_road(root: mjcf.RootElement, spec: RoadSpec) -> None:
+    """Add the road surface, kerbs and sidewalks of ``spec`` to ``root``."""
+    tex, width_m = _road_texture(spec)
+    root.asset.add("texture", name="road_surface", type="2d", file=mjcf.Asset(_png(tex), ".png"))
+    root.asset.add("material", name="road_surface", texture="road_surface", specular=0.15, shininess=0.1)
+    e = spec.edges
+    period = DASH_ON_M + DASH_OFF_M
+    _add_mesh(root, "road_surface", "road_surface", *_strip_mesh(spec, e["right_kerb"], e["left_kerb"], 0.002, 0.002,
+                                                                 period))
+    rng = np.random.default_rng(spec.seed + 1)
+    concrete = np.clip(178 + rng.normal(0, 7, (64, 64, 1)) + rng.normal(0, 2, (64, 64, 3)), 0, 255).astype(np.uint8)
+    root.asset.add("texture", name="concrete", type="2d", file=mjcf.Asset(_png(concrete), ".png"))
+    root.asset.add("material", name="sidewalk", texture="concrete", specular=0.05)
+    root.asset.add("material", name="kerb", rgba=[0.62, 0.62, 0.60, 1], specular=0.05)
+    hk = spec.kerb_height_m
+    for side, lat, sign in (("right", e["right_kerb"], -1.0), ("left", e["left_kerb"], 1.0)):
+        if hk > 0:
+            _add_mesh(root, f"kerb_{side}", "kerb", *_strip_mesh(spec, lat, lat, 0.0, hk, 1.0))
+        if spec.sidewalk_width_m > 0:
+            a, b = sorted((lat, lat + sign * spec.sidewalk_width_m))
+            _add_mesh(root, f"sidewalk_{side}", "sidewalk", *_strip_mesh(spec, a, b, hk, hk, 2.0))
+
+
+def sidewalk_centre_lateral_m(spec: RoadSpec, side: str) -> float:
+    """Lateral offset (m) of the middle of the right or left sidewalk."""
+    e = spec.edges
+    if side == "right":
+        return e["right_kerb"] - 0.5 * spec.sidewalk_width_m
+    if side == "left":
+        return e["left_kerb"] + 0.5 * spec.sidewalk_width_m
+    raise ValueError(f"side={side!r}: allowed 'left', 'right'")

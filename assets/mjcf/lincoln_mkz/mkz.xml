@@ -92,6 +92,14 @@
       <geom name="rack_bar_rear" class="rack" type="box" pos="-0.60 0 1.196" size="0.02 0.66 0.015"/>
       <geom name="rack_bar_front" class="rack" type="box" pos="0.30 -0.395 1.196" size="0.02 1.055 0.015"/>
       <site name="sensor_mount" pos="0.30 -1.40 1.226" size="0.03" rgba="0.1 0.9 0.1 1" group="4"/>
+      <!-- Logitech C920 on the mount, looking forward: 16:9, vertical FOV 43.3 deg -->
+      <geom name="camera_housing" class="rack" type="box" pos="0.27 -1.40 1.226" size="0.02 0.047 0.015"/>
+      <camera name="front_camera" pos="0.30 -1.40 1.226" xyaxes="0 -1 0 0 0 1" fovy="43.3"/>
+      <!-- low-beam headlights, switched on by the dusk and night lighting presets -->
+      <light name="low_beam_left" pos="2.45 0.66 0.44" dir="1 0 -0.10" cutoff="28" exponent="6"
+             diffuse="0.9 0.87 0.8" specular="0.1 0.1 0.1" attenuation="1 0.01 0.004" castshadow="false" active="false"/>
+      <light name="low_beam_right" pos="2.45 -0.66 0.44" dir="1 0 -0.10" cutoff="28" exponent="6"
+             diffuse="0.9 0.87 0.8" specular="0.1 0.1 0.1" attenuation="1 0.01 0.004" castshadow="false" active="false"/>
 
       <site name="imu" pos="0.22273 0 0.24563" size="0.02" group="4"/>
       <site name="front_bumper" pos="2.4249 0 0.10" size="0.02" group="4"/>
