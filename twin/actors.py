@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Callable
 
 import mujoco
 import numpy as np
@@ -13,8 +14,10 @@ from twin.scene.props import HIDDEN_Z_M, PropSpec
 class Pedestrians:
     """Poses every pedestrian of a scene from its :class:`~twin.scene.pedestrian.Motion` at a given time."""
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, specs: tuple[PedestrianSpec, ...]) -> None:
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, specs: tuple[PedestrianSpec, ...],
+                 ground_height: Callable[[float, float], float] = lambda x, y: 0.0) -> None:
         self.model, self.data = model, data
+        self.ground_height = ground_height
         self.specs = list(specs)
         self.visible = [True] * len(specs)
         self._mocap = [np.array([model.body(f"pedestrian_{i}_{s}").mocapid[0] for s in SEGMENTS])
@@ -74,8 +77,9 @@ class Pedestrians:
             if not self.visible[i]:
                 self.data.mocap_pos[ids] = (0.0, 0.0, HIDDEN_Z_M)
                 continue
-            pos, quat = segment_poses(spec.target, self.state(i, t_s),
-                                      height_scale=spec.height_scale * self._scale[i])
+            st = self.state(i, t_s)
+            pos, quat = segment_poses(spec.target, st, height_scale=spec.height_scale * self._scale[i],
+                                      ground_z_m=self.ground_height(st.x_m, st.y_m))
             self.data.mocap_pos[ids] = pos
             self.data.mocap_quat[ids] = quat
 

@@ -89,6 +89,85 @@ def brake_cmd(speed, pedestrian_distance, stop_distance, perception, seed, kp, k
                ", summary.png, distance.png, speed.png, brake.png"))
 
 
+def _camera_options(f):
+    for decorator in reversed((
+        click.option("--width", type=Bounded(16, 4096, "px", integer=True), default=640, show_default=True,
+                     help="Render width, px."),
+        click.option("--height", type=Bounded(16, 4096, "px", integer=True), default=360, show_default=True,
+                     help="Render height, px."),
+        click.option("--camera-lateral", type=Bounded(-2.5, 2.5, "m"), default=None,
+                     help="Camera lateral offset in the car, m (negative: passenger side) [default: -1.40]."),
+        click.option("--camera-height", type=Bounded(0.3, 3.0, "m"), default=None,
+                     help="Camera height above the ground, m [default: 1.556]."),
+        click.option("--camera-pitch", type=Bounded(-0.5, 0.5, "rad"), default=None,
+                     help="Camera pitch, rad, positive looks down [default: 0]."),
+    )):
+        f = decorator(f)
+    return f
+
+
+def _rig(width, height, camera_lateral, camera_height, camera_pitch):
+    from twin.scene.compose import CameraRig
+    changes = {"width_px": width, "height_px": height, "lateral_m": camera_lateral, "height_m": camera_height,
+               "pitch_rad": camera_pitch}
+    try:
+        return CameraRig(**{k: v for k, v in changes.items() if v is not None})
+    except ValueError as err:
+        raise click.UsageError(str(err)) from None
+
+
+@main.command("render")
+@click.option("--scene", "scene_name", type=click.Choice(["paper_static", "crossing", "occluded_child", "curve"]),
+              required=True, help="Scripted scene to simulate and render.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Output folder: frames/, labels/ (one JSON per frame), camera.json, scene.json, video.mp4.")
+@click.option("--duration", type=Bounded(0, 120, "s", lo_open=True), default=None,
+              help="Simulated time to render, s [default: the scene's own].")
+@click.option("--fps", type=Bounded(1, 60, "Hz"), default=15.0, show_default=True, help="Camera frame rate, Hz.")
+@click.option("--lighting", type=click.Choice(["day", "dusk", "night"]), default="day", show_default=True,
+              help="Lighting preset (dusk and night switch the low beams on).")
+@click.option("--radius", type=Bounded(20, 5000, "m"), default=150.0, show_default=True,
+              help="Curve radius of the 'curve' scene, m.")
+@click.option("--seed", type=Bounded(0, 2**32 - 1, integer=True), default=0, show_default=True,
+              help="Seed of the appearance draws.")
+@_camera_options
+@click.option("--no-video", is_flag=True, help="Skip video.mp4.")
+def render_cmd(scene_name, out, duration, fps, lighting, radius, seed, width, height, camera_lateral, camera_height,
+               camera_pitch, no_video) -> None:
+    """Render a scripted scene from the roof-rack camera, with exact labels per frame."""
+    from twin.scenarios.render_scenes import SceneOptions, render_script
+    rig = _rig(width, height, camera_lateral, camera_height, camera_pitch)
+    options = SceneOptions(duration_s=duration, fps=fps, lighting=lighting, radius_m=radius, seed=seed, camera=rig)
+    summary = render_script(scene_name, options, out, video=not no_video, progress=True)
+    click.echo(f"{summary['frames']} frames, {summary['visible_pedestrian_labels']} visible pedestrian labels; "
+               f"outputs in {out}/")
+
+
+@main.command("dataset")
+@click.option("--n", "n_images", type=Bounded(1, 1_000_000, integer=True), required=True,
+              help="Number of images.")
+@click.option("--seed", type=Bounded(0, 2**32 - 1, integer=True), default=0, show_default=True,
+              help="Seed: the same seed gives the same files.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Output folder (YOLO layout; data.yaml is written last).")
+@click.option("--val-fraction", type=Bounded(0, 1, hi_open=True), default=0.1, show_default=True,
+              help="Share of images in the val split (the last ones).")
+@click.option("--width", type=Bounded(16, 4096, "px", integer=True), default=640, show_default=True,
+              help="Render width, px.")
+@click.option("--height", type=Bounded(16, 4096, "px", integer=True), default=360, show_default=True,
+              help="Render height, px.")
+def dataset_cmd(n_images, seed, out, val_fraction, width, height) -> None:
+    """Domain-randomised pedestrian dataset: YOLO images/labels, 3D labels, data.yaml."""
+    from twin.scenarios.dataset import DatasetConfig, generate_dataset
+    try:
+        cfg = DatasetConfig(n=n_images, seed=seed, val_fraction=val_fraction, width_px=width, height_px=height)
+    except ValueError as err:
+        raise click.UsageError(str(err)) from None
+    manifest = generate_dataset(cfg, out, progress=True)
+    click.echo(f"{manifest['train']} train + {manifest['val']} val images, {manifest['yolo_boxes']} person boxes, "
+               f"{manifest['empty_frames']} images without a box; written {out}/")
+
+
 @main.group("bench")
 def bench_group() -> None:
     """Speed benchmarks, each against a raw baseline measured in the same run."""
@@ -110,6 +189,26 @@ def bench_physics_cmd(out, runs) -> None:
     click.echo(f"real-time factor {result['real_time_factor']:.1f} (target ≥ {result['targets']['real_time_factor']}), "
                f"overhead ratio {result['overhead_ratio']:.2f} (target ≤ {result['targets']['overhead_ratio']}); "
                f"written {out}")
+
+
+@bench_group.command("render")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSON file to write.")
+@click.option("--frames", type=Bounded(1, 10_000, integer=True), default=60, show_default=True,
+              help="Frames per timed repetition.")
+@click.option("--repeats", type=Bounded(1, 100, integer=True), default=3, show_default=True,
+              help="Timed repetitions (ours and raw alternate).")
+def bench_render_cmd(out, frames, repeats) -> None:
+    """Camera frames per second at 640×360, full scene, against a raw mujoco.Renderer loop."""
+    from twin.artifacts import write_json
+    from twin.bench_render import bench_render
+    result = bench_render(frames=frames, repeats=repeats)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".partial")
+    write_json(tmp, result)
+    tmp.replace(out)
+    click.echo(f"{result['fps']:.1f} fps (target ≥ {result['targets']['fps']}), overhead ratio "
+               f"{result['overhead_ratio']:.2f} (target ≤ {result['targets']['overhead_ratio']}), GPU: "
+               f"{result['gpu'] or 'none'}; written {out}")
 
 
 if __name__ == "__main__":  # pragma: no cover

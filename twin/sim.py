@@ -92,7 +92,8 @@ class Twin:
         self._state_ix = np.array([self._chassis, self._mount_site, self._bumper_site, self._rear_bumper_site,
                                    self._com_adr, *self._spin_dofs], dtype=np.int64)
         self._run = self._make_stepper()
-        self.pedestrians = Pedestrians(m, self.data, config.scene.pedestrian_specs())
+        self.pedestrians = Pedestrians(m, self.data, config.scene.pedestrian_specs(),
+                                       config.scene.road.surface_height_m)
         self.props = Props(m, self.data, config.scene.props)
         self._settled_qpos = self._settle(config.settle_s)
         self.static_loads_n = self.diag[:, D_FZ].copy()
@@ -107,14 +108,22 @@ class Twin:
         self._run(int(round(seconds / self.dt)))
         return d.qpos.copy()
 
-    def reset(self, speed_mps: float = 0.0, x_m: float = 0.0) -> None:
-        """Put the settled car at world x = ``x_m`` (chassis origin), rolling at ``speed_mps`` (m/s)."""
+    def reset(self, speed_mps: float = 0.0, x_m: float = 0.0, y_m: float = 0.0, yaw_rad: float = 0.0) -> None:
+        """Put the settled car with its chassis origin at world (x, y), heading ``yaw_rad``, rolling at
+        ``speed_mps`` (m/s) straight ahead."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         d.qpos[:] = self._settled_qpos
-        d.qpos[self._root_qpos] += x_m - self._settled_qpos[self._root_qpos]
+        a = self._root_qpos
+        d.qpos[a] += x_m - self._settled_qpos[a]
+        d.qpos[a + 1] += y_m - self._settled_qpos[a + 1]
+        q_yaw = np.array([math.cos(0.5 * yaw_rad), 0.0, 0.0, math.sin(0.5 * yaw_rad)])
+        quat = np.zeros(4)
+        mujoco.mju_mulQuat(quat, q_yaw, self._settled_qpos[a + 3:a + 7])
+        d.qpos[a + 3:a + 7] = quat
         d.qvel[:] = 0.0
-        d.qvel[self._root_dof] = speed_mps
+        d.qvel[self._root_dof] = speed_mps * math.cos(yaw_rad)
+        d.qvel[self._root_dof + 1] = speed_mps * math.sin(yaw_rad)
         d.qvel[self._spin_dofs] = speed_mps / self.wheel_radius_m
         self._xfrc[:] = 0.0
         self._qfrc[:] = 0.0

@@ -205,11 +205,12 @@ def _quat_yaw_pitch(yaw: float, pitch: float) -> np.ndarray:
     return np.array([cy * cp, -sy * sp, cy * sp, sy * cp])
 
 
-def segment_poses(target: PedestrianTarget, state: GaitState, height_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+def segment_poses(target: PedestrianTarget, state: GaitState, height_scale: float = 1.0,
+                  ground_z_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """World positions (9×3) and quaternions (9×4) of the :data:`SEGMENTS` for ``state``.
 
     A segment's frame sits at its proximal joint; a limb hangs along its frame's −z. The pelvis height
-    is set so that the lower foot touches the ground.
+    is set so that the lower foot touches the ground, which is at height ``ground_z_m``.
     """
     p = Proportions(target.height_m * height_scale, target.width_m * height_scale)
     ang = joint_angles(state.speed_mps, state.phase_rad)
@@ -221,7 +222,7 @@ def segment_poses(target: PedestrianTarget, state: GaitState, height_scale: floa
         drop = p.thigh * math.cos(th) + p.shin * math.cos(th - kn) + p.foot_h
         legs.append(drop)
     hip_z = max(legs)
-    root = np.array([state.x_m, state.y_m, 0.0])
+    root = np.array([state.x_m, state.y_m, ground_z_m])
     pelvis = root + np.array([0.0, 0.0, hip_z])
     pos = np.zeros((len(SEGMENTS), 3))
     quat = np.zeros((len(SEGMENTS), 4))

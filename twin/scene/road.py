@@ -24,6 +24,9 @@ from dm_control import mjcf
 ROAD_GROUP = 1
 """Geom group of the road, kerbs, sidewalks and props."""
 
+ROAD_SURFACE_Z_M = 0.002
+"""Height at which the road surface is drawn (above the ground plane, to avoid z-fighting), m."""
+
 
 @dataclass(frozen=True)
 class RoadSpec:
@@ -118,6 +121,18 @@ class RoadSpec:
         dist = math.hypot(x_m - cx, y_m - cy)
         return float(self.lead_in_m + ang / abs(k)), float((abs(1.0 / k) - dist) * math.copysign(1, k))
 
+    def surface_height_m(self, x_m: float, y_m: float) -> float:
+        """Height of the walkable surface at world (x, y): road top, sidewalk top, or the verge (0), m."""
+        s, lat = self.to_road(x_m, y_m)
+        if not (0.0 <= s <= self.length_m):
+            return 0.0
+        e = self.edges
+        if e["right_kerb"] <= lat <= e["left_kerb"]:
+            return ROAD_SURFACE_Z_M
+        if e["right_kerb"] - self.sidewalk_width_m <= lat <= e["left_kerb"] + self.sidewalk_width_m:
+            return self.kerb_height_m
+        return 0.0
+
     @property
     def edges(self) -> dict[str, float]:
         """Lateral positions (m, left of the ego-lane centre) of the road's edges and lines."""
@@ -193,7 +208,7 @@ def add_road(root: mjcf.RootElement, spec: RoadSpec) -> None:
     root.asset.add("material", name="road_surface", texture="road_surface", specular=0.15, shininess=0.1)
     e = spec.edges
     period = DASH_ON_M + DASH_OFF_M
-    _add_mesh(root, "road_surface", "road_surface", *_strip_mesh(spec, e["right_kerb"], e["left_kerb"], 0.002, 0.002,
+    _add_mesh(root, "road_surface", "road_surface", *_strip_mesh(spec, e["right_kerb"], e["left_kerb"], ROAD_SURFACE_Z_M, ROAD_SURFACE_Z_M,
                                                                  period))
     rng = np.random.default_rng(spec.seed + 1)
     concrete = np.clip(178 + rng.normal(0, 7, (64, 64, 1)) + rng.normal(0, 2, (64, 64, 3)), 0, 255).astype(np.uint8)

@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 
 from perception.camera_model import PinholeCamera
+from twin import GL_HELP
 from twin.scene.compose import CAR_PREFIX, CHASSIS_ORIGIN_HEIGHT_M
 from twin.scene.pedestrian import PEDESTRIAN_GROUP
 
@@ -31,10 +32,7 @@ def make_renderer(model: mujoco.MjModel, height_px: int, width_px: int) -> mujoc
     try:
         return mujoco.Renderer(model, height=height_px, width=width_px)
     except Exception as err:  # the back ends raise a variety of types
-        raise RenderError(
-            f"off-screen rendering failed to start with MUJOCO_GL={backend}: {err}. Set the environment "
-            "variable MUJOCO_GL to one of: 'egl' (the default; needs libEGL — Mesa's software EGL works "
-            "without a GPU), 'osmesa' (needs libOSMesa), 'glfw' (needs a display).") from err
+        raise RenderError(f"off-screen rendering failed to start with MUJOCO_GL={backend}: {err}. {GL_HELP}") from err
 
 
 class Camera:

@@ -44,7 +44,7 @@ def pedestrian_labels(camera: Camera, peds: Pedestrians, time_s: float, seg: np.
             continue
         st = peds.state(i, time_s)
         h, w, l = peds.target_dims(i)
-        centre_w = np.array([st.x_m, st.y_m, 0.5 * h])
+        centre_w = np.array([st.x_m, st.y_m, peds.ground_height(st.x_m, st.y_m) + 0.5 * h])
         centre = (centre_w - pos) @ rot
         if centre[2] <= 0.1:
             continue
