@@ -100,7 +100,8 @@ def _occluded_child(o: SceneOptions, rng) -> Script:
 
 
 def _curve(o: SceneOptions, rng) -> Script:
-    road = RoadSpec(kind="curved", radius_m=o.radius_m, lead_in_m=40.0, length_m=200.0, seed=o.seed)
+    # the car (chassis at x = 0) sits 10 m into the road, 30 m before the curve
+    road = RoadSpec(kind="curved", radius_m=o.radius_m, lead_in_m=40.0, length_m=200.0, start_x_m=-10.0, seed=o.seed)
     peds = []
     for s, lat, speed in ((45.0, 0.3, 0.0), (60.0, sidewalk_centre_lateral_m(road, "right"), 1.3),
                           (75.0, sidewalk_centre_lateral_m(road, "left"), 1.1), (30.0, -1.4, 0.0)):

@@ -151,6 +151,7 @@ def build_arena(spec: SceneSpec) -> mjcf.RootElement:
     root.visual.map.znear = 0.05 / 100.0
     root.visual.map.zfar = 400.0 / 100.0
     root.visual.quality.shadowsize = 0
+    root.visual.quality.offsamples = 0  # no MSAA: software rendering pays per sample
     getattr(root.visual, "global").offwidth = max(640, spec.camera.width_px)
     getattr(root.visual, "global").offheight = max(480, spec.camera.height_px)
     if light.fog_rgba is not None:
