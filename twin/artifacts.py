@@ -38,6 +38,15 @@ def write_json(path: Path, data: dict) -> None:
     Path(path).write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
 
 
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write a JSON file beside its final name, then rename it into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".partial")
+    write_json(tmp, data)
+    tmp.replace(path)
+
+
 def write_csv(path: Path, columns: Sequence[str], rows: np.ndarray) -> None:
     """Write a numeric table with a header line; NaN cells stay empty."""
     with open(path, "w") as fh:

@@ -179,13 +179,10 @@ def bench_group() -> None:
               help="Timed repetitions of the paper scenario.")
 def bench_physics_cmd(out, runs) -> None:
     """Real-time factor of the paper scenario and its overhead over a raw mj_step loop."""
+    from twin.artifacts import write_json_atomic
     from twin.bench import bench_physics
-    from twin.artifacts import write_json
     result = bench_physics(runs=runs)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".partial")
-    write_json(tmp, result)
-    tmp.replace(out)
+    write_json_atomic(out, result)
     click.echo(f"real-time factor {result['real_time_factor']:.1f} (target ≥ {result['targets']['real_time_factor']}), "
                f"overhead ratio {result['overhead_ratio']:.2f} (target ≤ {result['targets']['overhead_ratio']}); "
                f"written {out}")
@@ -199,13 +196,10 @@ def bench_physics_cmd(out, runs) -> None:
               help="Timed repetitions (ours and raw alternate).")
 def bench_render_cmd(out, frames, repeats) -> None:
     """Camera frames per second at 640×360, full scene, against a raw mujoco.Renderer loop."""
-    from twin.artifacts import write_json
+    from twin.artifacts import write_json_atomic
     from twin.bench_render import bench_render
     result = bench_render(frames=frames, repeats=repeats)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".partial")
-    write_json(tmp, result)
-    tmp.replace(out)
+    write_json_atomic(out, result)
     click.echo(f"{result['fps']:.1f} fps (target ≥ {result['targets']['fps']}), overhead ratio "
                f"{result['overhead_ratio']:.2f} (target ≤ {result['targets']['overhead_ratio']}), GPU: "
                f"{result['gpu'] or 'none'}; written {out}")

@@ -18,7 +18,7 @@ from typing import Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from controllers.dbw import CmdType, DbwCommand, PedalCommand
+from controllers.dbw import CmdType, DbwCommand
 from controllers.longitudinal import LongitudinalConfig, LongitudinalPD
 from twin.driver import SpeedHoldDriver
 from twin.scene.compose import PedestrianPlacement, SceneSpec
@@ -31,7 +31,6 @@ from twin.vehicle.actuation import S_BRAKE, S_BRAKE_REQ, S_THROTTLE
 from twin.vehicle.spec import LENGTH_M, WIDTH_M
 from twin.vehicle.step import (ST_BUMPER_X, ST_CHASSIS_X, ST_CHASSIS_Y, ST_MOUNT_X, ST_PITCH, ST_SPEED,
                                ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR, ST_YAW)
-from twin.vehicle.tire import SURFACES
 
 TRACE_COLUMNS = (
     "time_s", "position_m", "speed_mps", "accel_mps2", "gap_m", "measured_gap_m", "measurement_stamp_s",

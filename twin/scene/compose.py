@@ -13,6 +13,7 @@ from twin.scene.lighting import Lighting, lighting
 from twin.scene.pedestrian import Appearance, Motion, PedestrianSpec, PedestrianTarget, add_pedestrian
 from twin.scene.props import PropSpec, add_prop
 from twin.scene.road import RoadSpec, add_road
+from twin.validation import check_ranges
 
 ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
 MKZ_XML = ASSETS_DIR / "mjcf" / "lincoln_mkz" / "mkz.xml"
@@ -52,13 +53,9 @@ class CameraRig:
     height_px: int = 360
 
     def __post_init__(self) -> None:
-        checks = (("x_m", self.x_m, -2.5, 2.5), ("lateral_m", self.lateral_m, -2.5, 2.5),
-                  ("height_m", self.height_m, 0.3, 3.0), ("pitch_rad", self.pitch_rad, -0.5, 0.5),
-                  ("fovy_deg", self.fovy_deg, 10.0, 120.0), ("width_px", self.width_px, 16, 4096),
-                  ("height_px", self.height_px, 16, 4096))
-        for name, v, lo, hi in checks:
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"camera {name}={v!r}: allowed range [{lo:g}, {hi:g}]")
+        check_ranges("camera", self, {"x_m": (-2.5, 2.5), "lateral_m": (-2.5, 2.5), "height_m": (0.3, 3.0),
+                                      "pitch_rad": (-0.5, 0.5), "fovy_deg": (10.0, 120.0), "width_px": (16, 4096),
+                                      "height_px": (16, 4096)})
         for name in ("width_px", "height_px"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValueError(f"camera {name}={getattr(self, name)!r}: must be an integer")

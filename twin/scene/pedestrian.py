@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from twin.validation import check_ranges
+
 PEDESTRIAN_GROUP = 5
 """Geom group of every pedestrian geom."""
 
@@ -267,11 +269,8 @@ class Motion:
     phase0_rad: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("speed_mps", "start_time_s", "accel_distance_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0.0 <= v <= (10.0 if name == "speed_mps" else 1e4)):
-                raise ValueError(f"pedestrian motion {name}={v!r}: allowed range [0, "
-                                 f"{10.0 if name == 'speed_mps' else 1e4:g}]")
+        check_ranges("pedestrian motion", self, {"speed_mps": (0.0, 10.0), "start_time_s": (0.0, 1e4),
+                                                 "accel_distance_m": (0.0, 1e4)})
         if self.speed_mps > 0 and self.end is None:
             raise ValueError("pedestrian motion with speed_mps > 0 needs an end point")
 

@@ -21,6 +21,8 @@ import cv2
 import numpy as np
 from dm_control import mjcf
 
+from twin.validation import check_ranges
+
 ROAD_GROUP = 1
 """Geom group of the road, kerbs, sidewalks and props."""
 
@@ -68,13 +70,9 @@ class RoadSpec:
     def __post_init__(self) -> None:
         if self.kind not in ("straight", "curved"):
             raise ValueError(f"road kind={self.kind!r}: allowed 'straight', 'curved'")
-        checks = (("length_m", self.length_m, 10.0, 5000.0), ("lane_width_m", self.lane_width_m, 3.5, 3.7),
-                  ("lead_in_m", self.lead_in_m, 0.0, 5000.0), ("parking_width_m", self.parking_width_m, 0.0, 5.0),
-                  ("sidewalk_width_m", self.sidewalk_width_m, 0.0, 10.0),
-                  ("kerb_height_m", self.kerb_height_m, 0.0, 0.4))
-        for name, v, lo, hi in checks:
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"road {name}={v!r}: allowed range [{lo:g}, {hi:g}]")
+        check_ranges("road", self, {"length_m": (10.0, 5000.0), "lane_width_m": (3.5, 3.7),
+                                    "lead_in_m": (0.0, 5000.0), "parking_width_m": (0.0, 5.0),
+                                    "sidewalk_width_m": (0.0, 10.0), "kerb_height_m": (0.0, 0.4)})
         if not math.isfinite(self.start_x_m):
             raise ValueError(f"road start_x_m={self.start_x_m!r}: must be finite")
         if self.kind == "curved" and not (math.isfinite(self.radius_m) and abs(self.radius_m) >= 20.0):

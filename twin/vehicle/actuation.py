@@ -24,6 +24,7 @@ from controllers.dbw import (
     brake_torque_request_nm,
     throttle_fraction_request,
 )
+from twin.validation import check_ranges
 
 
 @dataclass(frozen=True)
@@ -51,11 +52,8 @@ class BrakeParams:
     max_torque_nm: float = BRAKE_TORQUE_MAX_NM
 
     def __post_init__(self) -> None:
-        for name, lo, hi in (("dead_time_s", 0.0, 2.0), ("lag_s", 0.0, 5.0), ("front_share", 0.0, 1.0),
-                             ("max_torque_nm", 0.0, BRAKE_TORQUE_MAX_NM)):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"brake {name}={v!r}: allowed range [{lo}, {hi}]")
+        check_ranges("brake", self, {"dead_time_s": (0.0, 2.0), "lag_s": (0.0, 5.0), "front_share": (0.0, 1.0),
+                                     "max_torque_nm": (0.0, BRAKE_TORQUE_MAX_NM)})
 
 
 @dataclass(frozen=True)
