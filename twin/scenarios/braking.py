@@ -22,7 +22,6 @@ from controllers.dbw import CmdType, DbwCommand
 from controllers.longitudinal import LongitudinalConfig, LongitudinalPD
 from twin.driver import SpeedHoldDriver
 from twin.scene.compose import PedestrianPlacement, SceneSpec
-from twin.scene.pedestrian import ADULT
 from twin.scene.pedestrian import Motion
 from twin.scene.road import RoadSpec
 from twin.sensors.range import NoisyRange, NoisyRangeParams, TruthRange
@@ -143,7 +142,7 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
     ped_y = 0.0 if cfg.pedestrian_in_path else float(mount0[1])
     twin.pedestrians.set_motion(0, Motion(start=(ped_x, ped_y)))
     twin.pedestrians.update(0.0)
-    target = ADULT
+    _, ped_width, ped_depth = twin.pedestrians.target_dims(0)
 
     ctl = LongitudinalPD(LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,
                                             wheel_radius_m=twin.wheel_radius_m, derivative=cfg.derivative,
@@ -169,7 +168,7 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
     pedal = throttle_pedal = 0.0
     n = 0
     x_mount0 = float(mount0[0])
-    half_depth = 0.5 * target.depth_m
+    half_depth = 0.5 * ped_depth
     state = twin.read_state()
     while True:
         t = twin.time_s
@@ -200,7 +199,7 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
             yaw = state[ST_YAW]
             off = twin.body_centre_offset_m
             centre = (state[ST_CHASSIS_X] + off * math.cos(yaw), state[ST_CHASSIS_Y] + off * math.sin(yaw))
-            if footprints_overlap(centre, yaw, (ped_x, ped_y), target.depth_m, target.width_m):
+            if footprints_overlap(centre, yaw, (ped_x, ped_y), ped_depth, ped_width):
                 collision, impact, contact_t, end_reason = True, abs(speed), t, "collision"
                 break
         if stop_t is None and t > 0.0 and abs(speed) < STOPPED_SPEED_MPS:

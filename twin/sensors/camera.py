@@ -88,17 +88,21 @@ class Camera:
         self._update(self.option)
         return self.renderer.render()
 
-    def render_segmentation(self) -> np.ndarray:
-        """H×W geom ids (−1: no geom) of the current state."""
+    def _geom_ids(self, option: mujoco.MjvOption) -> np.ndarray:
+        """H×W geom ids (−1: no geom) of a segmentation render with ``option``."""
         self.renderer.enable_segmentation_rendering()
         try:
-            self._update(self.option)
+            self._update(option)
             seg = self.renderer.render()
         finally:
             self.renderer.disable_segmentation_rendering()
         ids = seg[:, :, 0].astype(np.int64)
         ids[seg[:, :, 1] != int(mujoco.mjtObj.mjOBJ_GEOM)] = -1
         return ids
+
+    def render_segmentation(self) -> np.ndarray:
+        """H×W geom ids (−1: no geom) of the current state."""
+        return self._geom_ids(self.option)
 
     def render_isolated(self, owner: int) -> np.ndarray:
         """H×W boolean mask of pedestrian ``owner`` drawn alone (no occluders): its full silhouette."""
@@ -107,13 +111,8 @@ class Camera:
         groups = self.model.geom_group
         others = (self.owner_of_geom >= 0) & (self.owner_of_geom != owner)
         groups[others] = HIDDEN_GROUP
-        self.renderer.enable_segmentation_rendering()
         try:
-            self._update(self._isolate)
-            seg = self.renderer.render()
+            ids = self._geom_ids(self._isolate)
         finally:
-            self.renderer.disable_segmentation_rendering()
             groups[others] = PEDESTRIAN_GROUP
-        ids = seg[:, :, 0].astype(np.int64)
-        ok = (seg[:, :, 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (ids >= 0)
-        return ok & (self.owner_of_geom[np.where(ok, ids, 0)] == owner)
+        return (ids >= 0) & (self.owner_of_geom[np.maximum(ids, 0)] == owner)
