@@ -17,8 +17,6 @@ Definitions (also in the README):
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.signal import butter, filtfilt
 
@@ -64,10 +62,6 @@ def count_engagements(torque_cmd_nm: np.ndarray) -> int:
     return int(np.count_nonzero(on[1:] & ~on[:-1]) + (1 if len(on) and on[0] else 0))
 
 
-def _none_if_nan(x):
-    return None if x is None or (isinstance(x, float) and math.isnan(x)) else x
-
-
 def brake_metrics(run) -> dict:
     """The ``metrics.json`` dictionary of a :class:`~twin.scenarios.braking.BrakeRun`."""
     cfg = run.config
@@ -94,7 +88,7 @@ def brake_metrics(run) -> dict:
         "final_bumper_gap_m": float(run.column("bumper_gap_m")[-1]),
         "collision": bool(run.collision),
         "impact_speed_mps": float(run.impact_speed_mps),
-        "stop_time_s": _none_if_nan(run.stop_time_s),
+        "stop_time_s": run.stop_time_s,
         "brake_onset_gap_m": onset_gap,
         "brake_onset_time_s": run.brake_onset_time_s,
         "peak_decel_mps2": float(max(0.0, -accel.min())) if len(accel) else 0.0,

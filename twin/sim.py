@@ -89,8 +89,8 @@ class Twin:
         self._xfrc = self.data.xfrc_applied
         self._qfrc = self.data.qfrc_applied
         self._state = np.zeros(N_STATE_FIELDS)
-        self._state_ix = np.array([self._chassis, self._mount_site, self._bumper_site, self._rear_bumper_site,
-                                   self._com_adr, *self._spin_dofs], dtype=np.int64)
+        self._state_ix = np.array([self._chassis, self._mount_site, self._bumper_site, self._com_adr,
+                                   *self._spin_dofs], dtype=np.int64)
         self._run = self._make_stepper()
         self.pedestrians = Pedestrians(m, self.data, config.scene.pedestrian_specs(),
                                        config.scene.road.surface_height_m)
@@ -198,14 +198,6 @@ class Twin:
     def mount_pos(self) -> np.ndarray:
         """World position of the roof-rack sensor mount, m."""
         return self.data.site_xpos[self._mount_site].copy()
-
-    def front_bumper_pos(self) -> np.ndarray:
-        """World position of the front bumper's centre, m."""
-        return self.data.site_xpos[self._bumper_site].copy()
-
-    def rear_bumper_pos(self) -> np.ndarray:
-        """World position of the rear bumper's centre, m."""
-        return self.data.site_xpos[self._rear_bumper_site].copy()
 
     def wheel_speeds_rad_s(self) -> np.ndarray:
         """Spin rates of the four wheels (FL, FR, RL, RR), rad/s."""

@@ -15,7 +15,7 @@ The car is not braked by anything here (no controller): these are perception sce
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -194,10 +194,4 @@ def render_script(name: str, options: SceneOptions, out: Path, video: bool = Tru
     return summary
 
 
-def options_with_camera(options: SceneOptions, **camera_fields) -> SceneOptions:
-    """``options`` with some camera rig fields replaced (None values ignored)."""
-    changes = {k: v for k, v in camera_fields.items() if v is not None}
-    return replace(options, camera=replace(options.camera, **changes)) if changes else options
-
-
-__all__ = ["SceneOptions", "SCENES", "build_script", "render_script", "options_with_camera"]
+__all__ = ["SceneOptions", "SCENES", "build_script", "render_script"]

@@ -10,7 +10,7 @@ import numpy as np
 from dm_control import mjcf
 
 from twin.scene.lighting import Lighting, lighting
-from twin.scene.pedestrian import Appearance, Motion, PedestrianSpec, PedestrianTarget, add_pedestrian
+from twin.scene.pedestrian import Motion, PedestrianSpec, PedestrianTarget, add_pedestrian
 from twin.scene.props import PropSpec, add_prop
 from twin.scene.road import RoadSpec, add_road
 from twin.validation import check_ranges
@@ -189,4 +189,4 @@ def build_scene(spec: SceneSpec) -> mjcf.RootElement:
 
 
 __all__ = ["ASSETS_DIR", "MKZ_XML", "CAR_PREFIX", "CameraRig", "PedestrianPlacement", "SceneSpec", "load_car",
-           "home_qpos", "build_arena", "build_scene", "Appearance"]
+           "home_qpos", "build_arena", "build_scene"]

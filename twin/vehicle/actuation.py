@@ -136,7 +136,7 @@ class DbwActuation:
     """
 
     def __init__(self, brake: BrakeParams, powertrain: PowertrainParams, wheel_radius_m: float,
-                 dt_s: float, ideal: bool = False, gear_drive: bool = True) -> None:
+                 dt_s: float, ideal: bool = False) -> None:
         self.brake_params = brake
         self.pt = powertrain
         self.ideal = ideal
@@ -147,9 +147,8 @@ class DbwActuation:
         ap[A_FRONT_SHARE] = brake.front_share
         ap[A_MAX_TORQUE] = powertrain.max_wheel_torque_nm
         ap[A_MAX_POWER] = powertrain.max_power_w
-        creep = gear_drive and not ideal
-        ap[A_CREEP] = powertrain.creep_torque_nm if creep else 0.0
-        ap[A_CREEP_FADE] = powertrain.creep_fade_speed_mps if creep else 0.0
+        ap[A_CREEP] = 0.0 if ideal else powertrain.creep_torque_nm
+        ap[A_CREEP_FADE] = 0.0 if ideal else powertrain.creep_fade_speed_mps
         ap[A_RADIUS] = wheel_radius_m
         self.params = ap
         self.state = np.zeros(N_STATE)

@@ -10,11 +10,11 @@ from twin.vehicle.actuation import advance_actuators
 from twin.vehicle.tire import corner_kernel
 
 # fields of the state vector filled by :func:`read_state`
-(ST_CHASSIS_X, ST_CHASSIS_Y, ST_YAW, ST_PITCH, ST_SPEED, ST_MOUNT_X, ST_MOUNT_Y, ST_BUMPER_X, ST_REAR_X,
- ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR) = range(13)
-N_STATE_FIELDS = 13
+(ST_CHASSIS_X, ST_CHASSIS_Y, ST_YAW, ST_PITCH, ST_SPEED, ST_MOUNT_X, ST_MOUNT_Y, ST_BUMPER_X,
+ ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR) = range(12)
+N_STATE_FIELDS = 12
 # layout of the index vector read_state takes
-IX_CHASSIS, IX_MOUNT, IX_BUMPER, IX_REAR, IX_COM_ADR, IX_SPIN0 = 0, 1, 2, 3, 4, 5
+IX_CHASSIS, IX_MOUNT, IX_BUMPER, IX_COM_ADR, IX_SPIN0 = 0, 1, 2, 3, 4
 
 
 @numba.njit(cache=True)
@@ -40,6 +40,5 @@ def read_state(xpos, xmat, site_xpos, qvel, sensordata, ix, out):
     out[ST_MOUNT_X] = site_xpos[ix[IX_MOUNT], 0]
     out[ST_MOUNT_Y] = site_xpos[ix[IX_MOUNT], 1]
     out[ST_BUMPER_X] = site_xpos[ix[IX_BUMPER], 0]
-    out[ST_REAR_X] = site_xpos[ix[IX_REAR], 0]
     for i in range(4):
         out[ST_WHEEL_FL + i] = qvel[ix[IX_SPIN0 + i]]

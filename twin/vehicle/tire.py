@@ -17,7 +17,7 @@ share of the slip vector, so ``hypot(Fx/Dx, Fy/Dy) ≤ 1`` always (friction elli
 Stiff wheel spin: the tire's slip stiffness against a ~1 kg·m² wheel would need a sub-millisecond
 explicit step. The kernel linearises the longitudinal force in the spin rate and solves the spin
 update implicitly (linearly implicit Euler), together with the Coulomb brake and rolling-resistance
-torque, so a locked or held wheel stays exactly at zero spin and the 5 ms step is stable at any speed.
+torque, so a locked or held wheel stays exactly at zero spin and the 2 ms step is stable at any speed.
 """
 from __future__ import annotations
 
