@@ -205,5 +205,9 @@ def bench_render_cmd(out, frames, repeats) -> None:
                f"{result['gpu'] or 'none'}; written {out}")
 
 
+from twin.cli_perception import register as _register_perception  # noqa: E402
+
+_register_perception(main, bench_group)
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

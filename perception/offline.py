@@ -1,0 +1,70 @@
+"""Run ultralytics with no network, and load torch's compiled parts in a safe order.
+
+Import this module (or call :func:`configure_ultralytics`) before ``import ultralytics``. It
+
+* sets ``YOLO_OFFLINE=true`` (the word; ``1`` is ignored by ultralytics) so nothing is fetched;
+* points ``YOLO_CONFIG_DIR`` at a project cache folder (unless the user set one) and puts a font named
+  ``Arial.ttf`` there — matplotlib's bundled DejaVu Sans — because ultralytics' font check ignores
+  ``YOLO_OFFLINE`` and would otherwise try the network;
+* turns off ultralytics' analytics sync and experiment-tracker callbacks;
+* lets torch use every core on the CPU (ultralytics would otherwise cap it at ``cpu_count − 1``).
+
+:func:`preload_torch_extensions` imports ``torchvision.ops`` (and with it triton, where installed)
+*now*. With this machine's torch build, triton imported after a Mesa EGL context exists crashes the
+process, so the twin calls it before it creates its first renderer (``twin.sensors.camera``).
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+from pathlib import Path
+
+_CONFIGURED = False
+
+
+def cache_dir() -> Path:
+    """The project's cache folder (``$XDG_CACHE_HOME/mkz-twin`` or ``~/.cache/mkz-twin``)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "mkz-twin"
+
+
+def configure_ultralytics() -> Path:
+    """Set the offline environment for ultralytics (idempotent); returns its config folder."""
+    global _CONFIGURED
+    os.environ["YOLO_OFFLINE"] = "true"
+    cfg = Path(os.environ.setdefault("YOLO_CONFIG_DIR", str(cache_dir() / "ultralytics")))
+    if not _CONFIGURED:
+        cfg.mkdir(parents=True, exist_ok=True)
+        font = cfg / "Arial.ttf"
+        if not font.exists():
+            import matplotlib
+            src = Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans.ttf"
+            shutil.copyfile(src, font)
+        _CONFIGURED = True
+        import ultralytics  # noqa: F401  (after the environment is set)
+        import ultralytics.utils.torch_utils as torch_utils
+        from ultralytics import settings
+        # ultralytics resets torch to cpu_count − 1 threads on every device selection (1 on a 2-core machine)
+        torch_utils.NUM_THREADS = os.cpu_count() or 1
+        wanted = {"sync": False, "tensorboard": False, "wandb": False, "mlflow": False, "clearml": False,
+                  "comet": False, "dvc": False, "neptune": False, "raytune": False, "vscode_msg": False,
+                  "openvino_msg": False, "weights_dir": str(cfg / "weights"), "runs_dir": str(cfg / "runs"),
+                  "datasets_dir": str(cfg / "datasets")}
+        settings.update({k: v for k, v in wanted.items() if k in settings})
+    return cfg
+
+
+def preload_torch_extensions() -> bool:
+    """Import torch's compiled extensions (torchvision.ops, triton) if installed; True if torch is present.
+
+    Call before the first OpenGL (EGL) context is created in this process; later calls are cheap.
+    """
+    if importlib.util.find_spec("torch") is None:
+        return False
+    import torch  # noqa: F401
+    if importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
+    if importlib.util.find_spec("torchvision") is not None:
+        import torchvision.ops  # noqa: F401
+    return True

@@ -1,0 +1,134 @@
+"""Camera frame → pedestrian ranges: 2D detector, 3D box, range cues and fusion, tracker (pure).
+
+The same object runs in the twin and on the car: it takes an RGB frame, its time stamp and the car's
+dead-reckoned pose, and returns the per-box observations (all cues), the confirmed tracks, and the time
+each stage took. It never imports the simulator.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from perception.camera_model import PinholeCamera
+from perception.ranging import (RangeCue, RangeErrorModel, box3d_range, fuse, ground_plane_range,
+                                height_prior_range, position_car_m)
+from perception.tracking import Detection, EgoPose, PedestrianTracker, TrackerConfig, TrackEstimate
+
+STAGES = ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms")
+"""Per-frame timing keys of :class:`FrameResult`."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One detected pedestrian in one frame.
+
+    ``box`` is the detector's box (its ``xyxy`` in px and ``score``); ``box3d`` the 3D-box solution
+    (``None`` without a 3D model); ``cues`` every range cue by name; ``fused`` their fusion;
+    ``position_car_m`` / ``cov_car_m2`` the fused ground position in the car frame.
+    """
+
+    box: object
+    box3d: object | None
+    cues: dict[str, RangeCue]
+    fused: RangeCue
+    position_car_m: np.ndarray | None
+    cov_car_m2: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """What :meth:`PerceptionPipeline.process` returns for one frame."""
+
+    stamp_s: float
+    observations: list[Observation]
+    tracks: list[TrackEstimate]
+    timings_ms: dict[str, float]
+
+    @property
+    def total_ms(self) -> float:
+        """Sum of the stage times, ms."""
+        return float(sum(self.timings_ms.values()))
+
+
+@dataclass
+class PerceptionPipeline:
+    """Detector + optional 3D-box estimator + range fusion + optional tracker.
+
+    Parameters
+    ----------
+    detector
+        Object with ``detect(rgb) -> list[Box2D]`` (``perception.detector``).
+    camera : PinholeCamera
+        Intrinsics and the camera's pose in the car.
+    box3d
+        Object with ``estimate(rgb, boxes_xyxy, camera) -> list[Box3D]`` (``perception.box3d``), or None.
+    error_model : RangeErrorModel
+        Constants of the cues' error models.
+    tracker_config : TrackerConfig or None
+        None disables tracking (observations only).
+    """
+
+    detector: object
+    camera: PinholeCamera
+    box3d: object | None = None
+    error_model: RangeErrorModel = field(default_factory=RangeErrorModel)
+    tracker_config: TrackerConfig | None = field(default_factory=TrackerConfig)
+
+    def __post_init__(self) -> None:
+        self.tracker = PedestrianTracker(self.tracker_config) if self.tracker_config is not None else None
+
+    def reset(self) -> None:
+        """Forget every track."""
+        if self.tracker is not None:
+            self.tracker.reset()
+
+    def observe(self, rgb: np.ndarray, boxes: list) -> tuple[list[Observation], float, float]:
+        """Range the given detector boxes; returns observations and the 3D-box and ranging times (ms)."""
+        t0 = time.perf_counter()
+        solved = [None] * len(boxes)
+        if self.box3d is not None and boxes:
+            xyxy = np.array([b.xyxy for b in boxes], dtype=float)
+            solved = self.box3d.estimate(rgb, xyxy, self.camera)
+        t1 = time.perf_counter()
+        obs = []
+        for b, s in zip(boxes, solved):
+            xyxy = b.xyxy
+            cues = {"ground_plane": ground_plane_range(self.camera, xyxy, self.error_model),
+                    "height_prior": height_prior_range(self.camera, xyxy, self.error_model)}
+            if s is not None:
+                cues["box3d"] = box3d_range(self.camera, xyxy, s.center_cam_m, s.truncated, self.error_model)
+            fused = fuse(list(cues.values()), self.error_model)
+            pos = cov = None
+            if fused.valid:
+                pos, cov = position_car_m(self.camera, xyxy, fused)
+            obs.append(Observation(b, s, cues, fused, pos, cov))
+        t2 = time.perf_counter()
+        return obs, 1e3 * (t1 - t0), 1e3 * (t2 - t1)
+
+    def process(self, rgb: np.ndarray, stamp_s: float, ego: EgoPose | None = None) -> FrameResult:
+        """Run every stage on one frame taken at ``stamp_s`` (s) with the car at ``ego`` (odometry frame)."""
+        if not (isinstance(rgb, np.ndarray) and rgb.ndim == 3 and rgb.shape[2] == 3):
+            raise ValueError(f"rgb: expected an H×W×3 array, got shape {getattr(rgb, 'shape', None)}")
+        if (rgb.shape[1], rgb.shape[0]) != (self.camera.width_px, self.camera.height_px):
+            raise ValueError(f"rgb: frame is {rgb.shape[1]}×{rgb.shape[0]} px but the camera model is "
+                             f"{self.camera.width_px}×{self.camera.height_px} px")
+        if not math.isfinite(stamp_s):
+            raise ValueError(f"stamp_s={stamp_s!r}: must be finite")
+        ego = ego or EgoPose(0.0, 0.0, 0.0, 0.0)
+        t0 = time.perf_counter()
+        boxes = self.detector.detect(rgb)
+        t1 = time.perf_counter()
+        obs, box3d_ms, ranging_ms = self.observe(rgb, boxes)
+        t2 = time.perf_counter()
+        tracks: list[TrackEstimate] = []
+        if self.tracker is not None:
+            dets = [Detection(float(o.position_car_m[0]), float(o.position_car_m[1]),
+                              tuple(map(tuple, o.cov_car_m2))) for o in obs if o.position_car_m is not None]
+            tracks = self.tracker.update(stamp_s, ego, dets)
+        t3 = time.perf_counter()
+        timings = {"detector_ms": 1e3 * (t1 - t0), "box3d_ms": box3d_ms, "ranging_ms": ranging_ms,
+                   "tracker_ms": 1e3 * (t3 - t2)}
+        return FrameResult(float(stamp_s), obs, tracks, timings)

@@ -1,0 +1,72 @@
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from perception.pipeline import STAGES, PerceptionPipeline
+from perception.tracking import TrackerConfig
+from tests.perception.test_ranging import _camera, _project_car
+
+
+@dataclass
+class _Box:
+    xyxy: np.ndarray
+    score: float = 0.9
+
+
+class _ScriptedDetector:
+    """Returns the exact box of a 1.80 m pedestrian walking away at 1 m/s, plus pixel noise."""
+
+    def __init__(self, cam, noise_px, seed=0):
+        self.cam, self.noise_px, self.t = cam, noise_px, 0.0
+        self.rng = np.random.default_rng(seed)
+
+    def truth(self, t):
+        return 10.0 + 1.0 * t
+
+    def detect(self, rgb):
+        r = self.truth(self.t)
+        h = self.cam.height_above_ground_m
+        head = _project_car(self.cam, np.array([r, 0.0, 1.80 - h]))
+        foot = _project_car(self.cam, np.array([r, 0.0, -h]))
+        box = np.array([head[0] - 6, head[1], head[0] + 6, foot[1]]) + self.rng.normal(0, self.noise_px, 4)
+        return [_Box(box)]
+
+
+def _run(tracker: bool):
+    cam = _camera()
+    det = _ScriptedDetector(cam, noise_px=1.5)
+    pipe = PerceptionPipeline(det, cam, box3d=None, tracker_config=TrackerConfig() if tracker else None)
+    frame = np.zeros((360, 640, 3), np.uint8)
+    fused_err, track_err = [], []
+    cam_xy = np.asarray(cam.position_in_car_m)[:2]
+    for k in range(150):
+        det.t = k / 15.0
+        res = pipe.process(frame, det.t)
+        assert set(res.timings_ms) == set(STAGES)
+        truth = det.truth(det.t)
+        fused_err.append(res.observations[0].fused.range_m - truth)
+        if res.tracks and k >= 15:
+            tr = res.tracks[0]
+            track_err.append(math.hypot(tr.longitudinal_m - cam_xy[0], tr.lateral_m - cam_xy[1]) - truth)
+    return np.array(fused_err), np.array(track_err)
+
+
+def test_pipeline_ranges_and_tracker_smooths():
+    fused, _ = _run(tracker=False)
+    fused2, tracked = _run(tracker=True)
+    assert np.allclose(fused, fused2)
+    rms_fused = float(np.sqrt(np.mean(fused[15:] ** 2)))
+    rms_tracked = float(np.sqrt(np.mean(tracked ** 2)))
+    assert rms_fused < 0.1 * 20  # sane: within 10 % of the farthest range
+    assert rms_tracked < 0.5 * rms_fused
+
+
+def test_pipeline_refuses_frames_of_the_wrong_size():
+    cam = _camera()
+    pipe = PerceptionPipeline(_ScriptedDetector(cam, 0.0), cam, tracker_config=None)
+    with pytest.raises(ValueError, match="640×360"):
+        pipe.process(np.zeros((100, 100, 3), np.uint8), 0.0)
+    with pytest.raises(ValueError, match="rgb"):
+        pipe.process(np.zeros((360, 640), np.uint8), 0.0)

@@ -1,0 +1,166 @@
+"""``twin`` perception commands: train-detector, train-box3d, eval-perception, bench perception."""
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import click
+
+from twin.cli_types import Bounded
+
+DETECTOR_RECIPE = {"dataset_n": 1500, "dataset_seed": 1, "epochs": 12, "imgsz": 416, "batch": 16, "seed": 0}
+"""How the shipped detector was trained (the defaults of ``twin train-detector``)."""
+
+
+def _weights_error(err: Exception) -> click.ClickException:
+    return click.ClickException(str(err))
+
+
+def _dataset(data: Path | None, n: int, seed: int, tmp: Path) -> Path:
+    if data is not None:
+        return data
+    from twin.scenarios.dataset import DatasetConfig, generate_dataset
+    out = tmp / "dataset"
+    generate_dataset(DatasetConfig(n=n, seed=seed), out, progress=True)
+    return out
+
+
+def register(main: click.Group, bench_group: click.Group) -> None:
+    """Add the perception commands to the ``twin`` group and its ``bench`` subgroup."""
+
+    @main.command("train-detector")
+    @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+                  help="Weights file to write (.pt); a <stem>.train.json report goes beside it.")
+    @click.option("--data", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
+                  help="A `twin dataset` folder. Default: generate one with --dataset-n/--dataset-seed.")
+    @click.option("--dataset-n", type=Bounded(10, 1_000_000, integer=True), default=DETECTOR_RECIPE["dataset_n"],
+                  show_default=True, help="Images to generate when --data is not given.")
+    @click.option("--dataset-seed", type=Bounded(0, 2**32 - 1, integer=True),
+                  default=DETECTOR_RECIPE["dataset_seed"], show_default=True, help="Seed of the generated dataset.")
+    @click.option("--model", type=click.Choice(["yolov5n.yaml", "yolov5s.yaml"]), default="yolov5n.yaml",
+                  show_default=True, help="Network definition (built from scratch; nothing is downloaded).")
+    @click.option("--epochs", type=Bounded(1, 1000, integer=True), default=DETECTOR_RECIPE["epochs"], show_default=True)
+    @click.option("--imgsz", type=Bounded(64, 1920, "px", integer=True), default=DETECTOR_RECIPE["imgsz"],
+                  show_default=True, help="Training input size, px (multiple of 32).")
+    @click.option("--batch", type=Bounded(1, 512, integer=True), default=DETECTOR_RECIPE["batch"], show_default=True)
+    @click.option("--seed", type=Bounded(0, 2**32 - 1, integer=True), default=DETECTOR_RECIPE["seed"],
+                  show_default=True, help="Training seed.")
+    @click.option("--fraction", type=Bounded(0, 1, lo_open=True), default=1.0, show_default=True,
+                  help="Share of the training images used.")
+    def train_detector_cmd(out, data, dataset_n, dataset_seed, model, epochs, imgsz, batch, seed, fraction) -> None:
+        """Train the YOLOv5 person detector on twin renders (defaults: the shipped weights' recipe)."""
+        from perception.yolo_train import DetectorTrainConfig, train_detector
+        try:
+            cfg = DetectorTrainConfig(model=model, epochs=epochs, imgsz=imgsz, batch=batch, seed=seed,
+                                      fraction=fraction)
+        except ValueError as err:
+            raise click.UsageError(str(err)) from None
+        if out.suffix != ".pt":
+            raise click.UsageError(f"--out {out}: must end in .pt")
+        with tempfile.TemporaryDirectory(prefix="twin_train_") as tmp:
+            summary = train_detector(_dataset(data, dataset_n, dataset_seed, Path(tmp)), out, cfg, verbose=True)
+        m = summary["val_metrics"]
+        click.echo(f"val precision {m['precision']:.3f}, recall {m['recall']:.3f}, mAP50 {m['map50']:.3f}, "
+                   f"mAP50-95 {m['map50_95']:.3f}; {summary['weights_bytes'] / 1e6:.1f} MB written {out}")
+
+    @main.command("train-box3d")
+    @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+                  help="Weights file to write (.pt); a <stem>.train.json report goes beside it.")
+    @click.option("--data", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
+                  help="A `twin dataset` folder (uses labels3d). Default: generate one as train-detector does.")
+    @click.option("--dataset-n", type=Bounded(10, 1_000_000, integer=True), default=DETECTOR_RECIPE["dataset_n"],
+                  show_default=True)
+    @click.option("--dataset-seed", type=Bounded(0, 2**32 - 1, integer=True),
+                  default=DETECTOR_RECIPE["dataset_seed"], show_default=True)
+    @click.option("--epochs", type=Bounded(1, 1000, integer=True), default=None,
+                  help="Training epochs (default: the shipped model's).")
+    @click.option("--seed", type=Bounded(0, 2**32 - 1, integer=True), default=0, show_default=True)
+    def train_box3d_cmd(out, data, dataset_n, dataset_seed, epochs, seed) -> None:
+        """Train the 3D-box network (dimensions + MultiBin orientation) on twin crops."""
+        from perception.box3d_train import train_box3d
+        if out.suffix != ".pt":
+            raise click.UsageError(f"--out {out}: must end in .pt")
+        kw = {"epochs": epochs} if epochs is not None else {}
+        with tempfile.TemporaryDirectory(prefix="twin_train_") as tmp:
+            summary = train_box3d([_dataset(data, dataset_n, dataset_seed, Path(tmp))], out, seed=seed, **kw)
+        click.echo(f"written {out}: {summary.get('val', summary)}")
+
+    @main.command("eval-perception")
+    @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+                  help="Output folder: results.json, frames.csv, detection_range.png.")
+    @click.option("--seeds", type=Bounded(1, 100, integer=True), default=3, show_default=True,
+                  help="Appearance seeds per lighting (0 … N−1; never used in training).")
+    @click.option("--lighting", "lightings", type=click.Choice(["day", "dusk", "night"]), multiple=True,
+                  help="Lighting(s) to test (repeat the option). Default: day, dusk and night.")
+    @click.option("--seconds-per-range", type=Bounded(0.1, 60, "s"), default=5.0, show_default=True,
+                  help="Time the pedestrian stands at each test range, s.")
+    @click.option("--fps", type=Bounded(1, 60, "Hz"), default=15.0, show_default=True, help="Camera frame rate, Hz.")
+    @click.option("--noise", type=Bounded(0, 50, "DN"), default=2.0, show_default=True,
+                  help="Std of the Gaussian sensor noise added to each frame, digital numbers (0–255 scale).")
+    @click.option("--detector", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                  help="Detector weights (.pt ultralytics, .onnx YOLOv5/ultralytics export). Default: shipped.")
+    @click.option("--backend", type=click.Choice(["ultralytics", "onnx"]), default="ultralytics", show_default=True,
+                  help="Detector runtime (onnx exports a .pt first).")
+    @click.option("--imgsz", type=Bounded(64, 1920, "px", integer=True), default=None,
+                  help="Detector input size, px (default 416, the shipped model's).")
+    @click.option("--box3d", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                  help="3D-box network weights. Default: shipped.")
+    @click.option("--no-tracker", is_flag=True, help="Report no tracked range (tracker off).")
+    def eval_perception_cmd(out, seeds, lightings, seconds_per_range, fps, noise, detector, backend, imgsz, box3d,
+                            no_tracker) -> None:
+        """The paper's static test: one pedestrian at 5–25 m, detection rate and range errors per range."""
+        from perception.errors import WeightsError
+        from twin.scenarios.perception_eval import PerceptionEvalConfig, run_perception_eval
+        from twin.sensors.perception import DEFAULT_IMGSZ, make_box3d, make_detector
+        try:
+            cfg = PerceptionEvalConfig(seconds_per_range=seconds_per_range, fps=fps, seeds=tuple(range(seeds)),
+                                       lightings=tuple(lightings) or ("day", "dusk", "night"), noise_dn=noise)
+        except ValueError as err:
+            raise click.UsageError(str(err)) from None
+        if imgsz is not None and imgsz % 32:
+            raise click.UsageError(f"--imgsz {imgsz}: must be a multiple of 32")
+        from perception.offline import preload_torch_extensions
+        preload_torch_extensions()
+        try:
+            det = make_detector(detector, backend=backend, imgsz=imgsz or DEFAULT_IMGSZ)
+            b3 = make_box3d(box3d)
+        except (WeightsError, ValueError) as err:
+            raise _weights_error(err) from None
+        meta = {"detector": str(detector or "shipped"), "backend": backend, "imgsz": imgsz or DEFAULT_IMGSZ,
+                "box3d": str(box3d or "shipped"), "tracker": not no_tracker}
+        res = run_perception_eval(cfg, out, detector=det, box3d=b3, tracker=not no_tracker, meta=meta, progress=True)
+        for lighting, entry in res["by_lighting"].items():
+            parts = []
+            for key, e in entry["per_range"].items():
+                tr = e["tracked"]["rmse_pct"]
+                parts.append(f"{key} m: recall {e['detection_rate']:.2f} prec {e['precision'] or 0:.2f} "
+                             f"raw {e['raw_3d']['rmse_pct'] or float('nan'):.1f}% "
+                             f"tracked {tr if tr is not None else float('nan'):.1f}%")
+            click.echo(f"{lighting}: " + "; ".join(parts))
+        click.echo(f"daylight targets met: {res['targets_met_daylight']}; written {out}/")
+
+    @bench_group.command("perception")
+    @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSON file to write.")
+    @click.option("--frames", type=Bounded(5, 10_000, integer=True), default=40, show_default=True,
+                  help="Frames timed (paper static scene, rendered before timing).")
+    @click.option("--imgsz", type=Bounded(64, 1920, "px", integer=True), default=None,
+                  help="Detector input size, px (default 416).")
+    @click.option("--detector", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                  help="Detector .pt weights (default: shipped).")
+    def bench_perception_cmd(out, frames, imgsz, detector) -> None:
+        """Per-frame latency of detector, 3D box and tracker; ONNX backend vs ultralytics predict."""
+        from perception.errors import WeightsError
+        from twin.artifacts import write_json_atomic
+        from twin.bench_perception import bench_perception
+        if imgsz is not None and imgsz % 32:
+            raise click.UsageError(f"--imgsz {imgsz}: must be a multiple of 32")
+        try:
+            result = bench_perception(frames=frames, imgsz=imgsz, detector_weights=detector)
+        except WeightsError as err:
+            raise _weights_error(err) from None
+        write_json_atomic(out, result)
+        m = result["median_ms"]
+        click.echo(f"per frame (median): detector {m['detector_ms']:.1f} ms, 3D {m['box3d_ms']:.1f} ms, ranging "
+                   f"{m['ranging_ms']:.2f} ms, tracker {m['tracker_ms']:.2f} ms, total {m['total_ms']:.1f} ms "
+                   f"(target ≤ {result['targets']['total_ms']:.0f}); ONNX {result['onnx_detect_ms']:.1f} ms vs "
+                   f"ultralytics predict {result['baseline_ultralytics_predict_ms']:.1f} ms; written {out}")
