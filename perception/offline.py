@@ -9,9 +9,12 @@ Import this module (or call :func:`configure_ultralytics`) before ``import ultra
 * turns off ultralytics' analytics sync and experiment-tracker callbacks;
 * lets torch use every core on the CPU (ultralytics would otherwise cap it at ``cpu_count − 1``).
 
-:func:`preload_torch_extensions` imports ``torchvision.ops`` (and with it triton, where installed)
-*now*. With this machine's torch build, triton imported after a Mesa EGL context exists crashes the
-process, so the twin calls it before it creates its first renderer (``twin.sensors.camera``).
+:func:`preload_triton` imports triton (torch's compiler back end, which bundles its own LLVM) *now*.
+With this machine's torch build, triton loaded after Mesa's EGL driver (which loads another LLVM —
+``import mujoco`` / ``dm_control`` with ``MUJOCO_GL=egl`` is enough) crashes the process with a
+segmentation fault; loaded before, both work. ``torchvision.ops``, ``torch._dynamo`` and ultralytics'
+predict path import triton lazily, so the twin calls :func:`preload_triton` first thing in
+``twin/__init__.py``, before MuJoCo is imported (about 0.6 s, only where triton is installed).
 """
 from __future__ import annotations
 
@@ -53,6 +56,14 @@ def configure_ultralytics() -> Path:
                   "datasets_dir": str(cfg / "datasets")}
         settings.update({k: v for k, v in wanted.items() if k in settings})
     return cfg
+
+
+def preload_triton() -> bool:
+    """Import triton if it is installed (before any EGL/Mesa library is loaded); True if it was."""
+    if importlib.util.find_spec("triton") is None:
+        return False
+    import triton  # noqa: F401
+    return True
 
 
 def preload_torch_extensions() -> bool:

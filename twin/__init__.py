@@ -11,6 +11,12 @@ GL_HELP = ("Set the environment variable MUJOCO_GL to one of: 'egl' (the default
            "software EGL works without a GPU), 'osmesa' (needs libOSMesa), 'glfw' (needs a display).")
 """How to fix an OpenGL back end that does not start."""
 
+# triton (torch's compiler, with its own LLVM) must load before Mesa's EGL driver or the process crashes
+# later when torchvision/ultralytics import it; see perception.offline.preload_triton.
+from perception.offline import preload_triton as _preload_triton  # noqa: E402
+
+_preload_triton()
+
 try:  # mujoco opens its OpenGL back end on import: say clearly what to do if that fails
     import mujoco as _mujoco  # noqa: F401
 except (ImportError, AttributeError, OSError) as _err:

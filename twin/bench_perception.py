@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.offline import preload_torch_extensions
 
 PERCEPTION_TARGETS = {"total_ms": 50.0}
 """Issue target: detector + 3D + tracker per frame, ms."""
@@ -49,7 +48,6 @@ def _median(xs) -> float:
 def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weights: Path | None = None,
                      box3d_weights: Path | None = None, warmup: int = 3) -> dict:
     """Time every stage on ``frames`` frames; returns the JSON-ready report."""
-    preload_torch_extensions()
     from twin.sensors.perception import DEFAULT_DETECTOR, DEFAULT_IMGSZ, make_box3d, make_detector, make_pipeline
     imgsz = imgsz or DEFAULT_IMGSZ
     images, camera = _render_frames(frames)

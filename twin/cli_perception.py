@@ -119,8 +119,6 @@ def register(main: click.Group, bench_group: click.Group) -> None:
             raise click.UsageError(str(err)) from None
         if imgsz is not None and imgsz % 32:
             raise click.UsageError(f"--imgsz {imgsz}: must be a multiple of 32")
-        from perception.offline import preload_torch_extensions
-        preload_torch_extensions()
         try:
             det = make_detector(detector, backend=backend, imgsz=imgsz or DEFAULT_IMGSZ)
             b3 = make_box3d(box3d)

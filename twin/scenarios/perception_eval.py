@@ -26,7 +26,6 @@ from pathlib import Path
 import numpy as np
 
 from controllers.dbw import CmdType, DbwCommand, PedalCommand
-from perception.offline import preload_torch_extensions
 from twin.artifacts import atomic_output_dir, write_csv, write_json
 from twin.scene.compose import CameraRig, SceneSpec
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
@@ -220,7 +219,6 @@ def _plot(rows: list[dict], cfg: PerceptionEvalConfig, path: Path) -> None:
 def run_perception_eval(cfg: PerceptionEvalConfig, out: Path, detector=None, box3d=None, tracker: bool = True,
                         meta: dict | None = None, progress: bool = False) -> dict:
     """Run the static test for every lighting and seed; write ``out/`` (atomically); return the results."""
-    preload_torch_extensions()
     from twin.sensors.perception import make_box3d, make_detector
     detector = detector if detector is not None else make_detector()
     box3d = box3d if box3d is not None else make_box3d()

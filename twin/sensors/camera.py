@@ -11,7 +11,6 @@ import mujoco
 import numpy as np
 
 from perception.camera_model import PinholeCamera
-from perception.offline import preload_torch_extensions
 from twin import GL_HELP
 from twin.scene.compose import CAR_PREFIX, CHASSIS_ORIGIN_HEIGHT_M
 from twin.scene.pedestrian import PEDESTRIAN_GROUP
@@ -28,13 +27,7 @@ class RenderError(RuntimeError):
 
 
 def make_renderer(model: mujoco.MjModel, height_px: int, width_px: int) -> mujoco.Renderer:
-    """A ``mujoco.Renderer``, or a :class:`RenderError` that says how to fix the OpenGL back end.
-
-    This is the one place the twin opens an OpenGL context, so it is also where torch's compiled
-    extensions are loaded first (:func:`perception.offline.preload_torch_extensions`): importing triton
-    after a Mesa EGL context exists crashes the process with this machine's torch build.
-    """
-    preload_torch_extensions()
+    """A ``mujoco.Renderer``, or a :class:`RenderError` that says how to fix the OpenGL back end."""
     backend = os.environ.get("MUJOCO_GL", "(unset)")
     try:
         return mujoco.Renderer(model, height=height_px, width=width_px)

@@ -6,6 +6,7 @@ backend. Shipped weights live in ``assets/weights`` (model cards in its README).
 from __future__ import annotations
 
 import hashlib
+import math
 from pathlib import Path
 
 from perception.camera_model import PinholeCamera
@@ -24,23 +25,36 @@ DEFAULT_IMGSZ = 416
 BACKENDS = ("ultralytics", "onnx")
 
 
-def onnx_for(pt_path: Path, imgsz: int) -> Path:
-    """An ONNX export of an ultralytics ``.pt`` at ``imgsz``, cached by the file's hash."""
+def letterbox_shape(frame_hw: tuple[int, int], imgsz: int, stride: int = 32) -> tuple[int, int]:
+    """Network input (h, w) that ultralytics' predict uses for frames of ``frame_hw`` at ``imgsz``.
+
+    The long side is scaled to ``imgsz`` and the short side padded up to a multiple of ``stride``
+    (640×360 at 416 → 256×416), so an ONNX export of that shape sees exactly the same input.
+    """
+    h, w = frame_hw
+    r = imgsz / max(h, w)
+    hh, ww = round(h * r), round(w * r)
+    return (math.ceil(hh / stride) * stride, math.ceil(ww / stride) * stride)
+
+
+def onnx_for(pt_path: Path, shape_hw: tuple[int, int]) -> Path:
+    """An ONNX export of an ultralytics ``.pt`` with input ``shape_hw``, cached by the file's hash."""
     from perception.detector import export_onnx
     pt_path = Path(pt_path)
     digest = hashlib.sha256(pt_path.read_bytes()).hexdigest()[:16]
-    out = cache_dir() / "onnx" / f"{pt_path.stem}-{digest}-{imgsz}.onnx"
+    out = cache_dir() / "onnx" / f"{pt_path.stem}-{digest}-{shape_hw[0]}x{shape_hw[1]}.onnx"
     if not out.is_file():
         out.parent.mkdir(parents=True, exist_ok=True)
-        export_onnx(pt_path, out, imgsz)
+        export_onnx(pt_path, out, imgsz=tuple(shape_hw))
     return out
 
 
 def make_detector(weights: Path | None = None, backend: str = "ultralytics", imgsz: int = DEFAULT_IMGSZ,
-                  conf: float = 0.25, iou: float = 0.45):
+                  conf: float = 0.25, iou: float = 0.45, frame_hw: tuple[int, int] = (360, 640)):
     """The person detector: ``weights`` (``.pt`` or ``.onnx``; default the shipped one) on ``backend``.
 
-    ``backend="onnx"`` with a ``.pt`` file exports it to ONNX first (cached).
+    ``backend="onnx"`` with a ``.pt`` file exports it to ONNX first (cached), with the fixed input shape
+    that ultralytics' predict would use for frames of ``frame_hw`` (so both backends see the same input).
     """
     from perception.detector import load_detector
     if backend not in BACKENDS:
@@ -48,7 +62,8 @@ def make_detector(weights: Path | None = None, backend: str = "ultralytics", img
     path = Path(weights) if weights is not None else DEFAULT_DETECTOR
     if backend == "onnx" and path.suffix == ".pt":
         load_detector(path, imgsz=imgsz, conf=conf, iou=iou)  # a clear WeightsError before exporting
-        path = onnx_for(path, imgsz)
+        path = onnx_for(path, letterbox_shape(frame_hw, imgsz))
+        return load_detector(path, conf=conf, iou=iou)
     if backend == "ultralytics" and path.suffix == ".onnx":
         raise ValueError(f"weights={path}: an .onnx file needs backend 'onnx'")
     return load_detector(path, imgsz=imgsz, conf=conf, iou=iou)

@@ -1,0 +1,89 @@
+"""Perception in the twin: import order, the static evaluation, the benchmark, CLI refusals (slow)."""
+import json
+import subprocess
+import sys
+
+import pytest
+from click.testing import CliRunner
+
+from twin.cli import main
+
+pytestmark = pytest.mark.slow
+
+
+def _run(args):
+    return CliRunner().invoke(main, args, catch_exceptions=False)
+
+
+def test_renderer_first_then_torch_ops_does_not_crash():
+    """The twin preloads torch's extensions before its first EGL context (platform crash otherwise)."""
+    code = (
+        "from twin.scenarios.render_scenes import SceneOptions, build_script\n"
+        "from twin.sensors.camera import Camera\n"
+        "from twin.sim import Twin, TwinConfig\n"
+        "s = build_script('paper_static', SceneOptions())\n"
+        "tw = Twin(TwinConfig(scene=s.spec)); tw.reset()\n"
+        "cam = Camera(tw.model, tw.data, 320, 180, tw.pedestrians.geom_owner)\n"
+        "rgb = cam.render_rgb()\n"
+        "from perception.offline import configure_ultralytics; configure_ultralytics()\n"
+        "import torch, torchvision.ops, ultralytics\n"
+        "b = torch.tensor([[0., 0., 10., 10.], [1., 1., 11., 11.]])\n"
+        "print(len(torchvision.ops.nms(b, torch.tensor([0.9, 0.8]), 0.5)), rgb.mean() > 0)\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split()[-2:] == ["1", "True"]
+
+
+def test_eval_perception_writes_results_with_every_named_key(tmp_path):
+    out = tmp_path / "eval"
+    res = _run(["eval-perception", "--out", str(out), "--seeds", "1", "--lighting", "day",
+                "--seconds-per-range", "0.6", "--fps", "5"])
+    assert res.exit_code == 0, res.output
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["per_range"]) == {"5", "10", "15", "20", "25"}
+    for entry in results["per_range"].values():
+        for key in ("detection_rate", "precision"):
+            assert key in entry
+        for est in ("raw_3d", "fused", "tracked"):
+            assert {"bias_m", "std_m", "rmse_m", "rmse_pct"} <= set(entry[est])
+    near = results["per_range"]["5"]
+    assert near["detection_rate"] >= 0.9 and near["precision"] >= 0.9
+    assert near["fused"]["rmse_pct"] < 10.0
+    assert (out / "detection_range.png").stat().st_size > 10_000
+    assert (out / "frames.csv").read_text().startswith("lighting_index,seed,t_s")
+
+
+def test_bench_perception_reports_stages_and_both_backends(tmp_path):
+    out = tmp_path / "bench.json"
+    res = _run(["bench", "perception", "--out", str(out), "--frames", "6"])
+    assert res.exit_code == 0, res.output
+    r = json.loads(out.read_text())
+    for key in ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms", "total_ms"):
+        assert r["median_ms"][key] > 0
+    assert r["baseline_ultralytics_predict_ms"] > 0 and r["onnx_detect_ms"] > 0
+    assert r["backend_agreement"]["frames_with_different_box_count"] <= 1
+    assert r["targets"]["total_ms"] == 50.0
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--seeds", "0"], "--seeds"),
+    (["--seconds-per-range", "100"], "--seconds-per-range"),
+    (["--lighting", "noon"], "--lighting"),
+    (["--imgsz", "100"], "multiple of 32"),
+])
+def test_eval_perception_refuses_bad_options_and_writes_nothing(tmp_path, args, needle):
+    out = tmp_path / "eval"
+    res = _run(["eval-perception", "--out", str(out), *args])
+    assert res.exit_code == 2 and needle in res.output
+    assert not out.exists()
+
+
+def test_eval_perception_refuses_missing_and_corrupt_weights(tmp_path):
+    bad = tmp_path / "corrupt.pt"
+    bad.write_bytes(b"\x80\x04 not a checkpoint")
+    for path in (tmp_path / "missing.pt", bad):
+        out = tmp_path / "eval"
+        res = _run(["eval-perception", "--out", str(out), "--detector", str(path)])
+        assert res.exit_code == 1 and path.name in res.output, res.output
+        assert not out.exists()
