@@ -10,6 +10,8 @@ from twin.cli_types import Bounded
 
 DETECTOR_RECIPE = {"dataset_n": 1500, "dataset_seed": 1, "epochs": 12, "imgsz": 416, "batch": 16, "seed": 0}
 """How the shipped detector was trained (the defaults of ``twin train-detector``)."""
+BOX3D_RECIPE = {"epochs": 40, "w_dim": 4.0, "seed": 0}
+"""How the shipped 3D-box network was trained (the defaults of ``twin train-box3d``, same dataset)."""
 
 
 def _weights_error(err: Exception) -> click.ClickException:
@@ -72,18 +74,21 @@ def register(main: click.Group, bench_group: click.Group) -> None:
                   show_default=True)
     @click.option("--dataset-seed", type=Bounded(0, 2**32 - 1, integer=True),
                   default=DETECTOR_RECIPE["dataset_seed"], show_default=True)
-    @click.option("--epochs", type=Bounded(1, 1000, integer=True), default=None,
-                  help="Training epochs (default: the shipped model's).")
-    @click.option("--seed", type=Bounded(0, 2**32 - 1, integer=True), default=0, show_default=True)
-    def train_box3d_cmd(out, data, dataset_n, dataset_seed, epochs, seed) -> None:
+    @click.option("--epochs", type=Bounded(1, 1000, integer=True), default=BOX3D_RECIPE["epochs"], show_default=True)
+    @click.option("--dim-weight", type=Bounded(0, 100), default=BOX3D_RECIPE["w_dim"], show_default=True,
+                  help="Loss weight of the dimension residual (the paper uses 0.6).")
+    @click.option("--seed", type=Bounded(0, 2**32 - 1, integer=True), default=BOX3D_RECIPE["seed"], show_default=True)
+    def train_box3d_cmd(out, data, dataset_n, dataset_seed, epochs, dim_weight, seed) -> None:
         """Train the 3D-box network (dimensions + MultiBin orientation) on twin crops."""
+        import json
+
         from perception.box3d_train import train_box3d
         if out.suffix != ".pt":
             raise click.UsageError(f"--out {out}: must end in .pt")
-        kw = {"epochs": epochs} if epochs is not None else {}
         with tempfile.TemporaryDirectory(prefix="twin_train_") as tmp:
-            summary = train_box3d([_dataset(data, dataset_n, dataset_seed, Path(tmp))], out, seed=seed, **kw)
-        click.echo(f"written {out}: {summary.get('val', summary)}")
+            summary = train_box3d([_dataset(data, dataset_n, dataset_seed, Path(tmp))], out, epochs=epochs,
+                                  seed=seed, w_dim=dim_weight)
+        click.echo(f"written {out}; val: {json.dumps(summary.get('val'))[:600]}")
 
     @main.command("eval-perception")
     @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,

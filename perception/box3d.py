@@ -1,0 +1,340 @@
+"""Monocular 3D boxes of detected pedestrians (Mousavian et al. 2017): CNN + 2D–3D constraint.
+
+Per 2D box (from a detector): the crop goes through :class:`perception.box3d_net.Box3DNet`, which gives
+the dimensions (class mean + residual) and the observation angle ``alpha`` (MultiBin); the global yaw is
+``alpha + theta_ray`` with ``theta_ray`` the ray angle of the box; then
+:func:`perception.box3d_solver.solve_translation` places the box so that its projection fits the 2D box.
+``theta_ray`` is first taken through the 2D box's centre column and then (``refine_iters`` times)
+through the solved 3D centre, which is how ``alpha`` is defined in the labels.
+
+Boxes touching the image border (``truncated``) are solved with the four-side constraint over the sides
+that are not cut, when three remain; otherwise with all four (the answer is then unreliable, and the
+flag says so).
+
+Weights file (``torch.save`` of a plain dict, loaded with ``weights_only=True``)::
+
+    format           "mkz-box3d/1"
+    class_name       "person"
+    net_config       Box3DNet constructor arguments (n_bins, crop_hw_px, widths, fc)
+    state_dict       the network's parameters and buffers
+    overlap_rad      MultiBin overlap
+    mean_dims_hwl_m  class-average (h, w, l), m
+    runtime          default run-time options (horizontal, refine_iters, truncation_margin_px)
+    metadata         training settings and metrics (JSON-like)
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from perception.box3d_net import Box3DNet, crop_boxes, normalise_crops
+from perception.box3d_solver import (
+    global_yaw_rad,
+    solve_translation,
+    theta_ray_rad,
+    truncated_sides,
+)
+from perception.camera_model import PinholeCamera
+from perception.errors import WeightsError
+from perception.multibin import MultiBin
+
+FORMAT_TAG = "mkz-box3d/1"
+"""Format tag of :class:`Box3DEstimator` weights files."""
+
+DEFAULT_MEAN_DIMS_HWL_M = (1.60, 0.44, 0.64)
+"""Fallback class-average person dimensions, m (mean of the twin's training labels, adults and children)."""
+
+_MIN_DIM_M = 0.05
+
+
+@dataclass(frozen=True)
+class Box3D:
+    """One estimated 3D box (OpenCV camera frame: x right, y down, z forward; KITTI angles).
+
+    Attributes
+    ----------
+    box_px : numpy.ndarray, shape (4,)
+        The 2D box it was estimated from, ``(x_min, y_min, x_max, y_max)``, px.
+    dims_hwl_m : numpy.ndarray, shape (3,)
+        Height, width, length, m.
+    alpha_rad : float
+        Observation angle, rad, [−π, π).
+    rotation_y_rad : float
+        Global yaw about the camera's y axis, rad, [−π, π).
+    center_cam_m : numpy.ndarray, shape (3,)
+        Box centre, m.
+    distance_m : float
+        ``‖center_cam_m‖``, m.
+    depth_m : float
+        ``center_cam_m[2]``, m.
+    truncated : bool
+        The 2D box touches the image border.
+    residual_px : float
+        Fit of the solved box's projection to the 2D box (RMS over the used sides), px.
+    bin_confidence : float
+        Softmax probability of the chosen orientation bin.
+    """
+
+    box_px: np.ndarray
+    dims_hwl_m: np.ndarray
+    alpha_rad: float
+    rotation_y_rad: float
+    center_cam_m: np.ndarray
+    distance_m: float
+    depth_m: float
+    truncated: bool
+    residual_px: float
+    bin_confidence: float
+
+    @property
+    def residual(self) -> float:
+        """Alias of :attr:`residual_px`."""
+        return self.residual_px
+
+
+def _jsonable(obj):
+    """A JSON round trip (plain lists / dicts / numbers / strings only, as ``weights_only`` loading needs)."""
+    return json.loads(json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+
+
+@dataclass
+class Box3DEstimator:
+    """Dimensions, orientation and position of pedestrians from their 2D boxes.
+
+    Parameters
+    ----------
+    net : Box3DNet
+        The network (put in eval mode here).
+    mean_dims_hwl_m : tuple of float
+        Class-average (h, w, l), m, each > 0.
+    overlap_rad : float
+        MultiBin overlap the net was trained with, rad.
+    class_name : str
+        Object class (``"person"``).
+    metadata : dict
+        Training settings and metrics (saved with the weights).
+    horizontal : {"sides", "center"}
+        Solver variant for untruncated boxes (see :func:`perception.box3d_solver.solve_translation`).
+    refine_iters : int
+        Re-solves with the ray through the solved centre (≥ 0).
+    truncation_margin_px : float
+        Distance from the image border below which a box side counts as cut, px.
+    """
+
+    net: Box3DNet
+    mean_dims_hwl_m: tuple = DEFAULT_MEAN_DIMS_HWL_M
+    overlap_rad: float = 0.1
+    class_name: str = "person"
+    metadata: dict = field(default_factory=dict)
+    horizontal: str = "sides"
+    refine_iters: int = 1
+    truncation_margin_px: float = 2.0
+
+    def __post_init__(self):
+        if not isinstance(self.net, Box3DNet):
+            raise TypeError(f"net: expected a Box3DNet, got {type(self.net).__name__}")
+        d = np.asarray(self.mean_dims_hwl_m, dtype=float)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
+            raise ValueError(f"mean_dims_hwl_m={self.mean_dims_hwl_m!r}: allowed 3 values in (0, inf) m")
+        self.mean_dims_hwl_m = tuple(float(v) for v in d)
+        self.multibin = MultiBin(self.net.n_bins, float(self.overlap_rad))
+        if self.horizontal not in ("sides", "center"):
+            raise ValueError(f"horizontal={self.horizontal!r}: allowed 'sides' or 'center'")
+        if not isinstance(self.refine_iters, int) or self.refine_iters < 0:
+            raise ValueError(f"refine_iters={self.refine_iters!r}: allowed integers ≥ 0")
+        if not (math.isfinite(self.truncation_margin_px) and self.truncation_margin_px >= 0):
+            raise ValueError(f"truncation_margin_px={self.truncation_margin_px!r}: allowed range [0, inf) px")
+        self.net.eval()
+
+    # ---------------------------------------------------------------- construction and files
+    @classmethod
+    def untrained(cls, seed: int = 0, n_bins: int = 2, crop_hw_px: tuple[int, int] = (64, 32),
+                  widths: tuple[int, ...] = (16, 32, 64, 128), fc: int = 256, overlap_rad: float = 0.1,
+                  mean_dims_hwl_m: tuple = DEFAULT_MEAN_DIMS_HWL_M, **kwargs) -> Box3DEstimator:
+        """An estimator around a freshly initialised network (``torch.manual_seed(seed)``), for tests."""
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            net = Box3DNet(n_bins=n_bins, crop_hw_px=crop_hw_px, widths=widths, fc=fc)
+        return cls(net, mean_dims_hwl_m=mean_dims_hwl_m, overlap_rad=overlap_rad, **kwargs)
+
+    @property
+    def crop_hw_px(self) -> tuple[int, int]:
+        """Input crop size (H, W) of the network, px."""
+        return self.net.crop_hw_px
+
+    def save(self, path) -> Path:
+        """Write the weights file (see the module notes); returns its path."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        blob = {"format": FORMAT_TAG, "class_name": self.class_name, "net_config": self.net.config(),
+                "state_dict": {k: v.detach().cpu().clone() for k, v in self.net.state_dict().items()},
+                "overlap_rad": float(self.overlap_rad), "mean_dims_hwl_m": list(self.mean_dims_hwl_m),
+                "runtime": {"horizontal": self.horizontal, "refine_iters": int(self.refine_iters),
+                            "truncation_margin_px": float(self.truncation_margin_px)},
+                "metadata": _jsonable(self.metadata)}
+        tmp = path.with_name(path.name + ".tmp")
+        torch.save(blob, tmp)
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path, expected_class: str = "person", **kwargs) -> Box3DEstimator:
+        """Read a weights file written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or Path
+        expected_class : str
+            The class the file must be for.
+        **kwargs
+            Run-time options (``horizontal``, ``refine_iters``, ``truncation_margin_px``); default: the
+            ones stored in the file.
+
+        Raises
+        ------
+        WeightsError
+            Missing, unreadable or corrupt file, wrong format tag or class, or parameters that do not fit
+            the stored network configuration; the message names the file.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise WeightsError(f"3D box weights {path}: file not found")
+        try:
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise WeightsError(f"3D box weights {path}: not a readable torch file ({type(exc).__name__}: "
+                               f"{str(exc)[:200]})") from exc
+        if not isinstance(blob, dict):
+            raise WeightsError(f"3D box weights {path}: expected a dict with format {FORMAT_TAG!r}, "
+                               f"got {type(blob).__name__}")
+        if blob.get("format") != FORMAT_TAG:
+            raise WeightsError(f"3D box weights {path}: format tag {blob.get('format')!r}, expected {FORMAT_TAG!r}")
+        if blob.get("class_name") != expected_class:
+            raise WeightsError(f"3D box weights {path}: class {blob.get('class_name')!r}, "
+                               f"expected {expected_class!r}")
+        missing = {"net_config", "state_dict", "overlap_rad", "mean_dims_hwl_m"} - set(blob)
+        if missing:
+            raise WeightsError(f"3D box weights {path}: lacks {sorted(missing)}")
+        try:
+            cfg = dict(blob["net_config"])
+            cfg["crop_hw_px"] = tuple(cfg["crop_hw_px"])
+            cfg["widths"] = tuple(cfg["widths"])
+            net = Box3DNet(**cfg)
+            net.load_state_dict(blob["state_dict"])
+            runtime = {k: v for k, v in dict(blob.get("runtime") or {}).items()
+                       if k in ("horizontal", "refine_iters", "truncation_margin_px")}
+            runtime.update(kwargs)
+            est = cls(net, mean_dims_hwl_m=tuple(blob["mean_dims_hwl_m"]), overlap_rad=float(blob["overlap_rad"]),
+                      class_name=blob["class_name"], metadata=dict(blob.get("metadata") or {}), **runtime)
+        except (TypeError, ValueError, KeyError, RuntimeError) as exc:
+            raise WeightsError(f"3D box weights {path}: does not describe a valid network "
+                               f"({type(exc).__name__}: {str(exc)[:300]})") from exc
+        return est
+
+    def copy(self) -> Box3DEstimator:
+        """An independent copy (network included)."""
+        return copy.deepcopy(self)
+
+    # ---------------------------------------------------------------- inference
+    def predict_crops(self, crops_uint8: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Network outputs for crops already cut to :attr:`crop_hw_px`.
+
+        Parameters
+        ----------
+        crops_uint8 : numpy.ndarray, shape (N, H, W, 3), uint8
+
+        Returns
+        -------
+        dims_hwl_m : numpy.ndarray, shape (N, 3)
+        alpha_rad : numpy.ndarray, shape (N,)
+        bin_confidence : numpy.ndarray, shape (N,)
+            Softmax probability of the chosen bin.
+        """
+        crops = np.asarray(crops_uint8)
+        if crops.ndim != 4 or tuple(crops.shape[1:]) != (*self.crop_hw_px, 3) or crops.dtype != np.uint8:
+            raise ValueError(f"crops_uint8: expected (N, {self.crop_hw_px[0]}, {self.crop_hw_px[1]}, 3) uint8, "
+                             f"got {crops.shape} {crops.dtype}")
+        if len(crops) == 0:
+            return np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+        self.net.eval()
+        with torch.inference_mode():
+            orient, conf, dres = self.net(normalise_crops(crops))
+        orient, conf, dres = orient.double().numpy(), conf.double().numpy(), dres.double().numpy()
+        dims = np.maximum(np.asarray(self.mean_dims_hwl_m)[None, :] + dres, _MIN_DIM_M)
+        alpha = np.atleast_1d(self.multibin.decode(conf, orient))
+        e = np.exp(conf - conf.max(axis=1, keepdims=True))
+        prob = (e / e.sum(axis=1, keepdims=True)).max(axis=1)
+        return dims, alpha, prob
+
+    def solve(self, box_px, dims_hwl_m, alpha_rad: float, camera: PinholeCamera) -> tuple:
+        """Place one box given its dimensions and observation angle.
+
+        Returns
+        -------
+        tuple
+            ``(TranslationSolution, rotation_y_rad, truncated)``.
+        """
+        box = np.asarray(box_px, dtype=float)
+        cut = truncated_sides(box, camera.width_px, camera.height_px, self.truncation_margin_px)
+        K, P = camera.K, camera.P
+        if cut.any():
+            keep = ~cut
+            ok = keep.sum() >= 3 and (keep[0] or keep[2]) and (keep[1] or keep[3])
+            kw = {"sides_used": keep if ok else None, "horizontal": "sides"}
+        else:
+            kw = {"horizontal": self.horizontal}
+        ray = theta_ray_rad(0.5 * (box[0] + box[2]), K)
+        ry = global_yaw_rad(alpha_rad, ray)
+        sol = solve_translation(box, dims_hwl_m, ry, P, **kw)
+        for _ in range(self.refine_iters):
+            if not math.isfinite(sol.residual_px) or sol.center_cam_m[2] <= 0:
+                break
+            ray = math.atan2(sol.center_cam_m[0], sol.center_cam_m[2])
+            ry = global_yaw_rad(alpha_rad, ray)
+            sol = solve_translation(box, dims_hwl_m, ry, P, **kw)
+        return sol, ry, bool(cut.any())
+
+    def estimate(self, rgb: np.ndarray, boxes: np.ndarray, camera: PinholeCamera) -> list[Box3D]:
+        """3D boxes of the 2D boxes in one frame.
+
+        Parameters
+        ----------
+        rgb : numpy.ndarray, shape (H, W, 3), uint8
+            The frame (RGB), of the camera's size.
+        boxes : numpy.ndarray, shape (N, 4)
+            2D boxes ``(x_min, y_min, x_max, y_max)``, px (pixel edges as bounds).
+        camera : PinholeCamera
+            Intrinsics of the frame.
+
+        Returns
+        -------
+        list of Box3D
+            One per box, in order.
+        """
+        img = np.asarray(rgb)
+        if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+            raise ValueError(f"rgb: expected an H×W×3 uint8 image, got shape {img.shape} dtype {img.dtype}")
+        if img.shape[:2] != (camera.height_px, camera.width_px):
+            raise ValueError(f"rgb: size {img.shape[1]}×{img.shape[0]} px does not match the camera's "
+                             f"{camera.width_px}×{camera.height_px} px")
+        b = np.asarray(boxes, dtype=float)
+        if b.size == 0:
+            return []
+        if b.ndim != 2 or b.shape[1] != 4:
+            raise ValueError(f"boxes: expected shape (N, 4) xyxy px, got {b.shape}")
+        if not np.all(np.isfinite(b)) or np.any(b[:, 2] <= b[:, 0]) or np.any(b[:, 3] <= b[:, 1]):
+            raise ValueError("boxes: allowed finite xyxy boxes with x_max > x_min and y_max > y_min")
+        dims, alpha, prob = self.predict_crops(crop_boxes(img, b, self.crop_hw_px))
+        out = []
+        for i in range(len(b)):
+            sol, ry, cut = self.solve(b[i], dims[i], float(alpha[i]), camera)
+            out.append(Box3D(b[i].copy(), dims[i].copy(), float(alpha[i]), float(ry), sol.center_cam_m,
+                             sol.distance_m, sol.depth_m, cut, sol.residual_px, float(prob[i])))
+        return out
