@@ -6,6 +6,7 @@ random initial weights — nothing is downloaded). The dataset is a folder in th
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -70,8 +71,11 @@ def _dataset_yaml(data_dir: Path, tmp: Path) -> Path:
 
 
 def train_detector(data_dir: Path, out_weights: Path, cfg: DetectorTrainConfig = DetectorTrainConfig(),
-                   verbose: bool = False) -> dict:
+                   verbose: bool = False, init_weights: Path | None = None) -> dict:
     """Train and write ``out_weights`` (a stripped ultralytics ``.pt``) plus ``<stem>.train.json``.
+
+    ``init_weights``: start from this ultralytics ``.pt`` (a previous stage of our own training) instead of
+    random weights built from ``cfg.model``; its SHA-256 is recorded.
 
     Returns the summary written to the JSON: settings, dataset manifest, final validation metrics
     (precision, recall, mAP50, mAP50-95 on the dataset's val split) and the weights' size.
@@ -89,7 +93,12 @@ def train_detector(data_dir: Path, out_weights: Path, cfg: DetectorTrainConfig =
         torch_threads = os.cpu_count() or 1
         import torch
         torch.set_num_threads(torch_threads)
-        model = YOLO(cfg.model)
+        init_sha = None
+        if init_weights is not None:
+            from perception.detector import load_detector
+            load_detector(Path(init_weights))  # a clear WeightsError for a bad file
+            init_sha = hashlib.sha256(Path(init_weights).read_bytes()).hexdigest()
+        model = YOLO(str(init_weights) if init_weights is not None else cfg.model)
         model.train(data=str(data_yaml), epochs=cfg.epochs, imgsz=cfg.imgsz, batch=cfg.batch, seed=cfg.seed,
                     deterministic=True, workers=cfg.workers, close_mosaic=cfg.close_mosaic, patience=cfg.patience,
                     device=cfg.device, fraction=cfg.fraction, pretrained=False, amp=False, plots=False,
@@ -105,6 +114,7 @@ def train_detector(data_dir: Path, out_weights: Path, cfg: DetectorTrainConfig =
         manifest_path = data_dir / "manifest.json"
         summary = {
             "settings": asdict(cfg),
+            "init_weights": None if init_weights is None else {"path": str(init_weights), "sha256": init_sha},
             "dataset": {"dir": str(data_dir), **(json.loads(manifest_path.read_text()) if manifest_path.is_file() else {})},
             "val_metrics": {"precision": float(box.mp), "recall": float(box.mr), "map50": float(box.map50),
                             "map50_95": float(box.map)},

@@ -49,8 +49,12 @@ def register(main: click.Group, bench_group: click.Group) -> None:
                   show_default=True, help="Training seed.")
     @click.option("--fraction", type=Bounded(0, 1, lo_open=True), default=1.0, show_default=True,
                   help="Share of the training images used.")
-    def train_detector_cmd(out, data, dataset_n, dataset_seed, model, epochs, imgsz, batch, seed, fraction) -> None:
+    @click.option("--init", "init_weights", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+                  help="Start from these ultralytics weights (a previous training stage) instead of random ones.")
+    def train_detector_cmd(out, data, dataset_n, dataset_seed, model, epochs, imgsz, batch, seed, fraction,
+                           init_weights) -> None:
         """Train the YOLOv5 person detector on twin renders (defaults: the shipped weights' recipe)."""
+        from perception.errors import WeightsError
         from perception.yolo_train import DetectorTrainConfig, train_detector
         try:
             cfg = DetectorTrainConfig(model=model, epochs=epochs, imgsz=imgsz, batch=batch, seed=seed,
@@ -60,7 +64,11 @@ def register(main: click.Group, bench_group: click.Group) -> None:
         if out.suffix != ".pt":
             raise click.UsageError(f"--out {out}: must end in .pt")
         with tempfile.TemporaryDirectory(prefix="twin_train_") as tmp:
-            summary = train_detector(_dataset(data, dataset_n, dataset_seed, Path(tmp)), out, cfg, verbose=True)
+            try:
+                summary = train_detector(_dataset(data, dataset_n, dataset_seed, Path(tmp)), out, cfg, verbose=True,
+                                         init_weights=init_weights)
+            except WeightsError as err:
+                raise _weights_error(err) from None
         m = summary["val_metrics"]
         click.echo(f"val precision {m['precision']:.3f}, recall {m['recall']:.3f}, mAP50 {m['map50']:.3f}, "
                    f"mAP50-95 {m['map50_95']:.3f}; {summary['weights_bytes'] / 1e6:.1f} MB written {out}")

@@ -87,3 +87,25 @@ def test_eval_perception_refuses_missing_and_corrupt_weights(tmp_path):
         res = _run(["eval-perception", "--out", str(out), "--detector", str(path)])
         assert res.exit_code == 1 and path.name in res.output, res.output
         assert not out.exists()
+
+
+def test_shipped_weights_detect_the_rendered_pedestrian():
+    from twin.scenarios.render_scenes import SceneOptions, build_script
+    from twin.scenarios.perception_eval import box_iou
+    from twin.sensors.camera import Camera
+    from twin.sensors.ground_truth import pedestrian_labels
+    from twin.sensors.perception import make_detector
+    from twin.sim import Twin, TwinConfig
+    script = build_script("paper_static", SceneOptions(seed=5))
+    twin = Twin(TwinConfig(scene=script.spec))
+    twin.reset()
+    cam = Camera(twin.model, twin.data, 640, 360, twin.pedestrians.geom_owner)
+    det = make_detector()
+    for t in (1.0, 3.0, 7.0):  # 5, 10, 20 m
+        script.on_frame(twin, t)
+        twin.pedestrians.update(t)
+        gt = pedestrian_labels(cam, twin.pedestrians, t, full_silhouettes=False)[0]["bbox_visible"]
+        boxes = det.detect(cam.render_rgb())
+        assert boxes, f"no detection at t={t}"
+        assert max(box_iou(b.xyxy, gt) for b in boxes) >= 0.5
+    cam.close()

@@ -11,6 +11,10 @@ Held-out appearance: each run's draws come from ``numpy.random.default_rng([EVAL
 lighting index])`` — the dataset generator draws from ``default_rng([dataset seed, frame])``, so the
 looks (clothes, skin, hair, height ×0.92–1.08) and road textures differ from every training frame.
 
+Outputs: ``results.json``, ``frames.csv`` (one row per frame), ``detection_range.png`` (estimated vs true
+distance over time, first seed of each lighting) and ``samples/`` (one annotated frame per range and
+lighting: true box green, detections red with their fused range).
+
 Truth: the horizontal distance from the camera's optical centre to the pedestrian's vertical axis, and
 the pedestrian's visible 2D box from a segmentation render (``twin.sensors.ground_truth``). A detection
 is a true positive when its IoU with that box is ≥ ``iou_threshold``; every other detection is a false
@@ -130,7 +134,23 @@ def _check_targets(per_range: dict) -> dict:
             "all_met": all(all(c.values()) for c in checks.values())}
 
 
-def _run_one(cfg: PerceptionEvalConfig, lighting: str, seed: int, detector, box3d, tracker: bool) -> list[dict]:
+def _annotate(rgb: np.ndarray, gt_box, observations, true_range_m: float) -> np.ndarray:
+    """BGR copy of a frame with the true box (green) and the detections with their fused range (red)."""
+    import cv2
+    img = np.ascontiguousarray(rgb[:, :, ::-1])
+    if gt_box is not None:
+        cv2.rectangle(img, (int(gt_box[0]), int(gt_box[1])), (int(gt_box[2]), int(gt_box[3])), (0, 200, 0), 1)
+    for o in observations:
+        x1, y1, x2, y2 = (int(round(v)) for v in o.box.xyxy)
+        cv2.rectangle(img, (x1, y1), (x2, y2), (0, 0, 255), 1)
+        label = f"{o.box.score:.2f} {o.fused.range_m:.1f} m" if o.fused.valid else f"{o.box.score:.2f}"
+        cv2.putText(img, label, (x1, max(10, y1 - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 255), 1)
+    cv2.putText(img, f"true {true_range_m:.1f} m", (8, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
+    return img
+
+
+def _run_one(cfg: PerceptionEvalConfig, lighting: str, seed: int, detector, box3d, tracker: bool,
+             samples: dict | None = None) -> list[dict]:
     from twin.sensors.perception import make_pipeline
     li = LIGHTINGS.index(lighting)
     rng = np.random.default_rng([EVAL_SEED_TAG, seed, li])
@@ -190,6 +210,8 @@ def _run_one(cfg: PerceptionEvalConfig, lighting: str, seed: int, detector, box3
                 tracked = ranges[int(np.argmin(errs))]
             row["tracked_m"] = tracked
             row.update(res.timings_ms)
+            if samples is not None and j == n_per // 2:
+                samples[f"{lighting}_seed{seed}_{r:g}m.png"] = _annotate(rgb, gt_box, res.observations, true_range)
             rows.append(row)
     cam.close()
     return rows
@@ -227,8 +249,10 @@ def run_perception_eval(cfg: PerceptionEvalConfig, out: Path, detector=None, box
         from tqdm import tqdm
         runs = tqdm(runs, desc="eval-perception", unit="run")
     rows: list[dict] = []
+    samples: dict = {}
     for lighting, seed in runs:
-        rows.extend(_run_one(cfg, lighting, seed, detector, box3d, tracker))
+        rows.extend(_run_one(cfg, lighting, seed, detector, box3d, tracker,
+                             samples if seed == cfg.seeds[0] else None))
     by_lighting = {}
     for lighting in cfg.lightings:
         per_range = summarise([r for r in rows if r["lighting"] == lighting], cfg.ranges_m)
@@ -249,15 +273,21 @@ def run_perception_eval(cfg: PerceptionEvalConfig, out: Path, detector=None, box
                            for c in FRAME_COLUMNS] for r in rows])
         write_csv(tmp / "frames.csv", FRAME_COLUMNS, table)
         _plot(rows, cfg, tmp / "detection_range.png")
+        import cv2
+        (tmp / "samples").mkdir()
+        for name, img in samples.items():
+            cv2.imwrite(str(tmp / "samples" / name), img)
     return results
 
 
 def _finite(x):
-    """JSON-safe copy: NaN/inf become None."""
+    """JSON-safe copy: numpy scalars become Python ones, NaN/inf become None."""
     if isinstance(x, dict):
         return {k: _finite(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [_finite(v) for v in x]
+    if isinstance(x, np.generic):
+        x = x.item()
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x

@@ -1,0 +1,51 @@
+"""Detector training path: a tiny offline run, and refusals of bad datasets/settings."""
+import json
+
+import pytest
+
+from perception.yolo_train import DetectorTrainConfig, train_detector
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    from twin.scenarios.dataset import DatasetConfig, generate_dataset
+    out = tmp_path_factory.mktemp("ds") / "tiny"
+    generate_dataset(DatasetConfig(n=6, seed=3, val_fraction=0.34), out, progress=False)
+    return out
+
+
+@pytest.mark.slow
+def test_one_epoch_on_a_few_images_trains_offline_and_loads(tiny_dataset, tmp_path, monkeypatch):
+    monkeypatch.setenv("YOLO_OFFLINE", "true")
+    out = tmp_path / "w" / "tiny.pt"
+    summary = train_detector(tiny_dataset, out, DetectorTrainConfig(epochs=1, imgsz=128, batch=2, workers=0))
+    assert out.is_file() and out.stat().st_size > 100_000
+    report = json.loads(out.with_suffix(".train.json").read_text())
+    assert report["settings"]["epochs"] == 1 and report["dataset"]["n"] == 6
+    assert set(summary["val_metrics"]) == {"precision", "recall", "map50", "map50_95"}
+    from perception.detector import load_detector
+    det = load_detector(out, imgsz=128)
+    assert det.detect(__import__("numpy").zeros((90, 160, 3), "uint8")) is not None
+
+
+def test_refuses_a_folder_without_data_yaml(tmp_path):
+    with pytest.raises(FileNotFoundError, match="data.yaml"):
+        train_detector(tmp_path, tmp_path / "x.pt", DetectorTrainConfig(epochs=1))
+
+
+def test_refuses_other_class_names_and_empty_splits(tmp_path):
+    ds = tmp_path / "ds"
+    (ds / "images" / "train").mkdir(parents=True)
+    (ds / "data.yaml").write_text("path: .\ntrain: images/train\nval: images/val\nnames:\n  0: person\n")
+    with pytest.raises(ValueError, match="'train' folder"):
+        train_detector(ds, tmp_path / "x.pt", DetectorTrainConfig(epochs=1))
+    (ds / "data.yaml").write_text("path: .\ntrain: images/train\nval: images/val\nnames:\n  0: car\n")
+    with pytest.raises(ValueError, match="person"):
+        train_detector(ds, tmp_path / "x.pt", DetectorTrainConfig(epochs=1))
+
+
+@pytest.mark.parametrize("kw, needle", [({"epochs": 0}, "epochs"), ({"imgsz": 100}, "multiple of 32"),
+                                        ({"model": "yolov8n.yaml"}, "model"), ({"fraction": 0.0}, "fraction")])
+def test_bad_settings_name_the_field(kw, needle):
+    with pytest.raises(ValueError, match=needle):
+        DetectorTrainConfig(**kw)
