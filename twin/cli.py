@@ -13,6 +13,7 @@ _OPTION_OF_FIELD = {
     "speed_mps": "--speed", "pedestrian_distance_m": "--pedestrian-distance", "stop_distance_m": "--stop-distance",
     "perception": "--perception", "seed": "--seed", "kp": "--kp", "kd": "--kd", "k": "--k",
     "surface": "--surface", "derivative": "--derivative", "max_time_s": "--max-time", "timestep_s": "--timestep",
+    "camera_hz": "--camera-hz", "latency": "--latency", "fixed_latency_s": "--fixed-latency",
 }
 
 
@@ -40,9 +41,10 @@ def main() -> None:
               help="Distance at the start from the roof-rack sensor mount to the pedestrian, along the road, m.")
 @click.option("--stop-distance", type=Bounded(0, 50, "m"), default=5.0, show_default=True,
               help="Safety distance the controller stops short of the pedestrian, m (< --pedestrian-distance).")
-@click.option("--perception", type=click.Choice(["truth", "noisy"]), default="truth", show_default=True,
-              help="Range source: exact, or noisy 15 Hz camera-like ranging (std 0.10 m + 3 % of range, "
-                   "5 % dropouts, 0.10 s latency).")
+@click.option("--perception", type=click.Choice(["truth", "noisy", "camera"]), default="truth", show_default=True,
+              help="Range source: exact; noisy 15 Hz camera-like ranging (std 0.10 m + 3 % of range, "
+                   "5 % dropouts, 0.10 s latency); or camera: rendered frames through the YOLOv5 detector, "
+                   "3D box, range fusion and tracker.")
 @click.option("--seed", type=Bounded(0, 2**32 - 1, integer=True), default=0, show_default=True,
               help="Seed of every random draw (noisy perception).")
 @click.option("--kp", type=Bounded(0, 10, "1/s", lo_open=True), default=0.8, show_default=True,
@@ -65,8 +67,18 @@ def main() -> None:
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs/brake"),
               show_default=True, help="Output folder (replaced atomically when the run completes).")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@click.option("--camera-hz", type=Bounded(1, 60, "Hz"), default=15.0, show_default=True,
+              help="Camera frame rate with --perception camera, Hz.")
+@click.option("--latency", type=click.Choice(["fixed", "measured"]), default="fixed", show_default=True,
+              help="Camera latency model: fixed (--fixed-latency, deterministic) or measured (wall-clock time "
+                   "of each perception step).")
+@click.option("--fixed-latency", type=Bounded(0, 1, "s"), default=0.10, show_default=True,
+              help="Capture + inference latency of the fixed model, s.")
+@click.option("--no-tracker", is_flag=True, help="Feed raw per-frame camera ranges to the controller.")
+@click.option("--no-video", is_flag=True, help="Skip video.mp4 of a camera run.")
 def brake_cmd(speed, pedestrian_distance, stop_distance, perception, seed, kp, kd, k_gain, pedestrian_in_path,
-              ideal, surface, derivative, max_time, out, no_plots) -> None:
+              ideal, surface, derivative, max_time, out, no_plots, camera_hz, latency, fixed_latency, no_tracker,
+              no_video) -> None:
     """One pedestrian braking run; writes metrics.json, trace.csv and plots to --out."""
     if stop_distance >= pedestrian_distance:
         raise click.BadParameter(
@@ -77,16 +89,33 @@ def brake_cmd(speed, pedestrian_distance, stop_distance, perception, seed, kp, k
         cfg = BrakeScenario(speed_mps=speed, pedestrian_distance_m=pedestrian_distance, stop_distance_m=stop_distance,
                             perception=perception, seed=seed, kp=kp, kd=kd, k=k_gain,
                             pedestrian_in_path=pedestrian_in_path, ideal=ideal, surface=surface,
-                            derivative=derivative, max_time_s=max_time)
+                            derivative=derivative, max_time_s=max_time, camera_hz=camera_hz, latency=latency,
+                            fixed_latency_s=fixed_latency, tracker=not no_tracker)
     except ValidationError as err:
         raise _usage_from_validation(err) from None
+    if perception != "camera" and (no_tracker or no_video or latency != "fixed"):
+        raise click.UsageError("--no-tracker, --no-video and --latency apply to --perception camera only")
     from twin.scenarios.outputs import run_and_write
-    metrics = run_and_write(cfg, out, plots=not no_plots)
+    models = None
+    if perception == "camera":
+        from perception.errors import WeightsError
+        from twin.sensors.perception import make_box3d, make_detector
+        try:
+            models = (make_detector(), make_box3d())
+        except WeightsError as err:
+            raise click.ClickException(str(err)) from None
+    metrics = run_and_write(cfg, out, plots=not no_plots, video=not no_video, models=models)
     click.echo(f"final gap {metrics['final_gap_m']:.3f} m (stop distance {stop_distance:g} m), "
                f"collision {metrics['collision']}, peak decel {metrics['peak_decel_mps2']:.2f} m/s², "
                f"real-time factor {metrics['real_time_factor']:.1f}")
+    if "perception" in metrics:
+        p = metrics["perception"]
+        dr = p["detection_rate"]
+        click.echo(f"camera: {p['frames']} frames, detection rate {dr if dr is None else round(dr, 3)}, "
+                   f"brake reversals {metrics['brake_reversals']}, tracker {p['tracker']}")
     click.echo(f"outputs in {out}/: metrics.json, trace.csv" + ("" if no_plots else
-               ", summary.png, distance.png, speed.png, brake.png"))
+               ", summary.png, distance.png, speed.png, brake.png")
+               + (", video.mp4, perception.csv, timing.json" if perception == "camera" else ""))
 
 
 def _camera_options(f):

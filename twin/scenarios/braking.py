@@ -53,7 +53,7 @@ class BrakeScenario(BaseModel):
     pedestrian_distance_m: float = Field(30.0, gt=0.0, le=200.0,
                                          description="sensor mount to pedestrian at start, m")
     stop_distance_m: float = Field(5.0, ge=0.0, le=50.0, description="safety distance kept, m")
-    perception: Literal["truth", "noisy"] = "truth"
+    perception: Literal["truth", "noisy", "camera"] = "truth"
     seed: int = Field(0, ge=0, le=2**32 - 1)
     kp: float = Field(0.8, gt=0.0, le=10.0, description="outer proportional gain, 1/s")
     kd: float = Field(0.1, ge=0.0, le=10.0, description="outer derivative gain")
@@ -63,6 +63,10 @@ class BrakeScenario(BaseModel):
     surface: Literal["dry", "wet", "snow", "ice"] = "dry"
     derivative: Literal["ego_speed", "distance_rate"] = "ego_speed"
     max_time_s: float = Field(60.0, gt=0.0, le=600.0)
+    camera_hz: float = Field(15.0, ge=1.0, le=60.0, description="camera frame rate (perception camera), Hz")
+    latency: Literal["fixed", "measured"] = "fixed"
+    fixed_latency_s: float = Field(0.10, ge=0.0, le=1.0, description="capture + inference latency (fixed), s")
+    tracker: bool = True
     timestep_s: float = Field(0.002, gt=0.0, le=0.01, description="physics step, s")
     control_period_s: float = Field(0.02, gt=0.0, le=0.2, description="controller period, s (DBW 50 Hz)")
     trace_period_s: float = Field(0.01, gt=0.0, le=0.01, description="trace sample period, s (≥ 100 Hz)")
@@ -86,8 +90,12 @@ class BrakeScenario(BaseModel):
 def scene_for(cfg: BrakeScenario) -> TwinConfig:
     """The twin configuration a braking run needs (one pedestrian, a road long enough)."""
     road = RoadSpec(length_m=max(150.0, cfg.pedestrian_distance_m + 100.0), start_x_m=-50.0)
-    scene = SceneSpec(road=road, pedestrians=(PedestrianPlacement(cfg.pedestrian_distance_m, 0.0),),
-                      timestep_s=cfg.timestep_s)
+    if cfg.perception == "camera":
+        from twin.scenarios.camera_loop import camera_pedestrian
+        ped = camera_pedestrian(cfg.pedestrian_distance_m, 0.0, cfg.seed)
+    else:
+        ped = PedestrianPlacement(cfg.pedestrian_distance_m, 0.0)
+    scene = SceneSpec(road=road, pedestrians=(ped,), timestep_s=cfg.timestep_s)
     return TwinConfig(scene=scene, surface=cfg.surface, ideal=cfg.ideal)
 
 
@@ -107,6 +115,8 @@ class BrakeRun:
     wall_time_s: float
     mass_kg: float
     effective_mass_kg: float
+    camera: Optional[object] = None
+    """The run's :class:`~twin.scenarios.camera_loop.CameraLoop` (``perception="camera"`` only)."""
 
     def column(self, name: str) -> np.ndarray:
         """One trace column by name."""
@@ -130,8 +140,13 @@ def footprints_overlap(car_xy, car_yaw: float, ped_xy, ped_depth: float, ped_wid
     return True
 
 
-def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
-    """Run one braking test; ``twin`` may be reused across runs with the same :func:`scene_for`."""
+def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, video_path=None,
+              ground_truth: bool = True) -> BrakeRun:
+    """Run one braking test; ``twin`` may be reused across runs with the same :func:`scene_for`.
+
+    With ``perception="camera"``: ``models`` = (detector, box3d) already loaded (default: the shipped
+    ones), ``video_path`` for an annotated MP4, ``ground_truth`` to score detections each frame.
+    """
     twin = twin or Twin(scene_for(cfg))
     wall0 = time.perf_counter()
     if abs(twin.dt - cfg.timestep_s) > 1e-12:
@@ -140,14 +155,26 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
     mount0 = twin.mount_pos()
     ped_x = float(mount0[0] + cfg.pedestrian_distance_m)
     ped_y = 0.0 if cfg.pedestrian_in_path else float(mount0[1])
-    twin.pedestrians.set_motion(0, Motion(start=(ped_x, ped_y)))
+    heading = math.pi if cfg.perception == "camera" else 0.0
+    twin.pedestrians.set_motion(0, Motion(start=(ped_x, ped_y), heading_rad=heading))
     twin.pedestrians.update(0.0)
     _, ped_width, ped_depth = twin.pedestrians.target_dims(0)
 
     ctl = LongitudinalPD(LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,
                                             wheel_radius_m=twin.wheel_radius_m, derivative=cfg.derivative,
                                             output="torque" if cfg.ideal else "pedal"))
-    sensor = NoisyRange(NoisyRangeParams(), seed=cfg.seed) if cfg.perception == "noisy" else TruthRange()
+    loop = None
+    if cfg.perception == "camera":
+        from twin.scenarios.camera_loop import CameraLoop
+        from twin.sensors.camera_range import CameraRangeParams
+        loop = CameraLoop(twin, ped_x, cfg.seed, CameraRangeParams(rate_hz=cfg.camera_hz, latency=cfg.latency,
+                                                                   fixed_latency_s=cfg.fixed_latency_s),
+                          tracker=cfg.tracker, models=models, video_path=video_path, ground_truth=ground_truth)
+        sensor = loop.sensor
+    elif cfg.perception == "noisy":
+        sensor = NoisyRange(NoisyRangeParams(), seed=cfg.seed)
+    else:
+        sensor = TruthRange()
     veh = twin.config.vehicle
     resist_n = (0.0 if cfg.ideal else veh.aero.drag_coeff_n_s2_m2 * cfg.speed_mps ** 2
                 + veh.tire.rolling_resistance * twin.total_mass_kg * 9.81)
@@ -214,9 +241,11 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None) -> BrakeRun:
             break
         twin.step(steps_per_trace)
         state = twin.read_state()
+    if loop is not None:
+        loop.close()
     trace = rows[:n]
     speed_col = trace[:, TRACE_COLUMNS.index("speed_mps")]
     trace[:, TRACE_COLUMNS.index("accel_mps2")] = (np.gradient(speed_col, cfg.trace_period_s)
                                                    if n > 1 else 0.0)
     return BrakeRun(cfg, trace, (ped_x, ped_y), onset, stop_t, collision, impact, contact_t, end_reason,
-                    time.perf_counter() - wall0, twin.total_mass_kg, twin.effective_mass_kg)
+                    time.perf_counter() - wall0, twin.total_mass_kg, twin.effective_mass_kg, loop)

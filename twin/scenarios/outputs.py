@@ -9,11 +9,28 @@ from twin.metrics import brake_metrics
 from twin.scenarios.braking import TRACE_COLUMNS, BrakeScenario, run_brake
 
 
-def run_and_write(cfg: BrakeScenario, out: Path, plots: bool = True) -> dict:
-    """Run ``cfg``; write ``metrics.json``, ``trace.csv`` and (optionally) PNG plots to ``out``."""
-    run = run_brake(cfg)
-    metrics = brake_metrics(run)
+def run_and_write(cfg: BrakeScenario, out: Path, plots: bool = True, video: bool = True, models=None) -> dict:
+    """Run ``cfg``; write ``metrics.json``, ``trace.csv`` and (optionally) PNG plots to ``out``.
+
+    Camera runs (``perception="camera"``) also write ``video.mp4`` (annotated camera frames, unless
+    ``video`` is False), ``perception.csv`` (one row per frame) and ``timing.json`` (wall-clock stage
+    times, kept out of ``metrics.json`` so that a fixed-latency run's metrics depend on its seed only —
+    apart from the wall-clock keys ``wall_time_s`` and ``real_time_factor``).
+    """
     with atomic_output_dir(Path(out)) as tmp:
+        camera = cfg.perception == "camera"
+        run = run_brake(cfg, models=models, video_path=tmp / "video.mp4" if camera and video else None)
+        metrics = brake_metrics(run)
+        if run.camera is not None:
+            block = run.camera.metrics(metrics["measured_range_rmse_m"])
+            stage = block.pop("median_stage_ms")
+            metrics["perception"] = block
+            write_json(tmp / "timing.json", {"median_stage_ms": stage, "wall_time_s": metrics["wall_time_s"],
+                                             "real_time_factor": metrics["real_time_factor"]})
+            cols = ("stamp_s", "true_gap_m", "gt_visible", "detected", "n_detections", "raw_range_m", "measured_m")
+            import numpy as np
+            write_csv(tmp / "perception.csv", cols,
+                      np.array([[float(r[c]) for c in cols] for r in run.camera.rows]).reshape(-1, len(cols)))
         write_csv(tmp / "trace.csv", TRACE_COLUMNS, run.trace)
         if plots:
             from twin.plots import write_brake_plots

@@ -1,0 +1,182 @@
+"""The camera-in-the-loop parts of a braking run (``twin brake --perception camera``).
+
+:class:`CameraLoop` owns the roof camera's renderer, the perception pipeline and the
+:class:`~twin.sensors.camera_range.CameraRange` the controller polls; per frame it records the ground
+truth (the pedestrian's visible box from a segmentation render, the true gap at the frame's time) and
+optionally writes an annotated ``video.mp4``. Sensor noise (Gaussian, ``NOISE_DN``) is drawn from the
+run's seed, and so are the pedestrian's looks (:func:`camera_pedestrian`), so a seed fixes the run.
+"""
+from __future__ import annotations
+
+import math
+import statistics
+from pathlib import Path
+
+import numpy as np
+
+from perception.tracking import EgoPose
+from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
+from twin.sensors.camera import Camera
+from twin.sensors.camera_range import CameraRange, CameraRangeParams, FrameRecord
+from twin.sensors.ground_truth import pedestrian_labels
+from twin.vehicle.actuation import S_BRAKE_REQ
+from twin.vehicle.step import ST_CHASSIS_X, ST_CHASSIS_Y, ST_MOUNT_X, ST_SPEED, ST_YAW
+
+NOISE_DN = 2.0
+"""Std of the Gaussian sensor noise added to every frame, digital numbers (0–255)."""
+IOU_MATCH = 0.5
+"""IoU with the true visible box that counts a detection as the pedestrian."""
+
+
+def camera_pedestrian(x_m: float, y_m: float, seed: int) -> PedestrianSpec:
+    """The braking run's pedestrian with looks and height drawn from ``seed`` (facing the car)."""
+    rng = np.random.default_rng([seed, 0xCA4E])
+    return PedestrianSpec(Motion(start=(x_m, y_m), heading_rad=math.pi), appearance=random_appearance(rng),
+                          height_scale=float(rng.uniform(0.92, 1.08)))
+
+
+def _iou(a, b) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+class CameraLoop:
+    """Camera, pipeline and range source of one braking run.
+
+    Parameters
+    ----------
+    twin : Twin
+        The run's twin (its scene must contain the camera rig).
+    ped_x_m : float
+        The pedestrian's world x (for the true gap).
+    seed : int
+        Seed of the sensor noise.
+    params : CameraRangeParams
+        Camera rate, latency model, corridor.
+    tracker : bool
+        Track (True) or feed raw per-frame ranges to the controller.
+    models : (detector, box3d) or None
+        Loaded perception models (default: the shipped ones).
+    video_path : Path or None
+        Write an annotated MP4 here.
+    ground_truth : bool
+        Render the segmentation each frame to score detections (off for benchmarks).
+    """
+
+    def __init__(self, twin, ped_x_m: float, seed: int, params: CameraRangeParams, tracker: bool = True,
+                 models=None, video_path: Path | None = None, ground_truth: bool = True) -> None:
+        from twin.sensors.perception import make_box3d, make_detector, make_pipeline
+        self.twin, self.ped_x_m, self.ground_truth = twin, float(ped_x_m), ground_truth
+        rig = twin.config.scene.camera
+        self.cam = Camera(twin.model, twin.data, rig.width_px, rig.height_px, twin.pedestrians.geom_owner)
+        model = self.cam.model_in_car()
+        detector, box3d = models if models is not None else (make_detector(), make_box3d())
+        self.pipeline = make_pipeline(model, detector=detector, box3d=box3d, tracker=tracker)
+        self.mount_x_m = float(model.position_in_car_m[0])
+        self._noise = np.random.default_rng([seed, 0x0015E])
+        self.rows: list[dict] = []
+        self.render_ms: list[float] = []
+        self._writer = None
+        if video_path is not None:
+            import cv2
+            self._writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), params.rate_hz,
+                                           (rig.width_px, rig.height_px))
+        self.sensor = CameraRange(self.pipeline, render=self._render, pose=self._pose, mount_x_m=self.mount_x_m,
+                                  params=params, on_frame=self._on_frame)
+
+    def _render(self) -> np.ndarray:
+        import time
+        t0 = time.perf_counter()
+        rgb = self.cam.render_rgb()
+        self.render_ms.append(1e3 * (time.perf_counter() - t0))
+        if NOISE_DN > 0:
+            noisy = rgb.astype(np.float32) + self._noise.normal(0.0, NOISE_DN, rgb.shape).astype(np.float32)
+            rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+        return rgb
+
+    def _pose(self) -> EgoPose:
+        s = self.twin.read_state()
+        return EgoPose(float(s[ST_CHASSIS_X]), float(s[ST_CHASSIS_Y]), float(s[ST_YAW]), float(s[ST_SPEED]))
+
+    def _on_frame(self, rec: FrameRecord) -> None:
+        state = self.twin.read_state()
+        true_gap = self.ped_x_m - float(state[ST_MOUNT_X])
+        gt_box, best_iou = None, 0.0
+        if self.ground_truth:
+            labels = pedestrian_labels(self.cam, self.twin.pedestrians, rec.stamp_s, full_silhouettes=False)
+            gt_box = labels[0]["bbox_visible"] if labels else None
+            if gt_box is not None:
+                best_iou = max((_iou(o.box.xyxy, gt_box) for o in rec.result.observations), default=0.0)
+        near = [o for o in rec.result.observations if o.position_car_m is not None]
+        raw = min((float(o.position_car_m[0]) - self.mount_x_m for o in near), default=math.nan)
+        self.rows.append({
+            "stamp_s": rec.stamp_s, "true_gap_m": true_gap, "gt_visible": gt_box is not None,
+            "detected": best_iou >= IOU_MATCH, "n_detections": len(rec.result.observations),
+            "raw_range_m": raw,
+            "measured_m": rec.measurement.distance_m if rec.measurement is not None else math.nan,
+            "wall_s": rec.wall_s, **rec.result.timings_ms,
+        })
+        if self._writer is not None:
+            self._writer.write(self._annotate(rec, gt_box, true_gap))
+
+    def _annotate(self, rec: FrameRecord, gt_box, true_gap: float) -> np.ndarray:
+        import cv2
+        img = np.ascontiguousarray(rec.rgb[:, :, ::-1])
+        red, green, white = (0, 0, 255), (0, 200, 0), (255, 255, 255)
+        if gt_box is not None:
+            cv2.rectangle(img, (int(gt_box[0]), int(gt_box[1])), (int(gt_box[2]), int(gt_box[3])), green, 1)
+        for o in rec.result.observations:
+            x1, y1, x2, y2 = (int(round(v)) for v in o.box.xyxy)
+            cv2.rectangle(img, (x1, y1), (x2, y2), red, 2)
+            if o.fused.valid:
+                cv2.putText(img, f"{o.fused.range_m:.1f} m", (x1, max(12, y1 - 5)), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                            red, 1)
+        brake_nm = float(self.twin.actuation.state[S_BRAKE_REQ])
+        track = (f"track {rec.measurement.distance_m:5.1f} m  rate {rec.measurement.range_rate_mps:+.1f} m/s"
+                 if rec.measurement is not None and rec.measurement.range_rate_mps is not None
+                 else f"range {rec.measurement.distance_m:5.1f} m" if rec.measurement is not None else "no target")
+        for k, text in enumerate((f"t {rec.stamp_s:5.2f} s   true gap {true_gap:5.1f} m", track,
+                                  f"brake cmd {brake_nm:6.0f} N.m")):
+            cv2.putText(img, text, (8, 18 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.5, white, 1)
+        return img
+
+    def metrics(self, measured_range_rmse_m: float | None) -> dict:
+        """The ``perception`` block of ``metrics.json``."""
+        rows = self.rows
+        gt = [r for r in rows if r["gt_visible"]]
+        det = sum(r["detected"] for r in gt)
+        raw_err = [r["raw_range_m"] - r["true_gap_m"] for r in rows if math.isfinite(r["raw_range_m"])]
+        meas_err = [r["measured_m"] - r["true_gap_m"] for r in rows if math.isfinite(r["measured_m"])]
+
+        def rms(e):
+            return float(math.sqrt(sum(x * x for x in e) / len(e))) if e else None
+
+        stage = {k: float(statistics.median(r[k] for r in rows)) if rows else None
+                 for k in ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms")}
+        stage["render_ms"] = float(statistics.median(self.render_ms)) if self.render_ms else None
+        p = self.sensor.params
+        return {
+            "frames": len(rows),
+            "gt_visible_frames": len(gt),
+            "detection_rate": det / len(gt) if gt else None,
+            "frames_with_extra_detections": sum(1 for r in rows if r["n_detections"] > (1 if r["detected"] else 0)),
+            "raw_range_rmse_m": rms(raw_err),
+            "frame_range_rmse_m": rms(meas_err),
+            "measured_range_rmse_m": measured_range_rmse_m,
+            "tracker": self.pipeline.tracker is not None,
+            "camera_hz": p.rate_hz,
+            "latency_model": p.latency,
+            "latency_s": p.fixed_latency_s if p.latency == "fixed" else (
+                float(statistics.mean(r["wall_s"] for r in rows)) if rows else None),
+            "median_stage_ms": stage,
+        }
+
+    def close(self) -> None:
+        """Release the renderer and finish the video."""
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None
+        self.cam.close()
