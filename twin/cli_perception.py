@@ -175,3 +175,22 @@ def register(main: click.Group, bench_group: click.Group) -> None:
                    f"{m['ranging_ms']:.2f} ms, tracker {m['tracker_ms']:.2f} ms, total {m['total_ms']:.1f} ms "
                    f"(target ≤ {result['targets']['total_ms']:.0f}); ONNX {result['onnx_detect_ms']:.1f} ms vs "
                    f"ultralytics predict {result['baseline_ultralytics_predict_ms']:.1f} ms; written {out}")
+
+    @bench_group.command("loop")
+    @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSON file to write.")
+    @click.option("--camera-hz", "rates", type=Bounded(1, 60, "Hz"), multiple=True,
+                  help="Camera rate(s) to run (repeat the option). Default: 10 and 15 Hz.")
+    def bench_loop_cmd(out, rates) -> None:
+        """Real-time factor of the camera-in-the-loop paper run, with a per-stage time breakdown."""
+        from perception.errors import WeightsError
+        from twin.artifacts import write_json_atomic
+        from twin.bench_loop import bench_loop
+        try:
+            result = bench_loop(tuple(rates) or (10.0, 15.0))
+        except WeightsError as err:
+            raise _weights_error(err) from None
+        write_json_atomic(out, result)
+        parts = [f"{k} Hz: real-time factor {v['real_time_factor']:.2f}" for k, v in result["runs"].items()]
+        click.echo("; ".join(parts) + f" (target ≥ {result['targets']['real_time_factor_10hz_cpu']} at 10 Hz on "
+               f"CPU); truth-ranging baseline {result['baseline_truth_ranging']['real_time_factor']:.1f}; "
+               f"written {out}")

@@ -117,6 +117,8 @@ class BrakeRun:
     effective_mass_kg: float
     camera: Optional[object] = None
     """The run's :class:`~twin.scenarios.camera_loop.CameraLoop` (``perception="camera"`` only)."""
+    stage_wall_s: Optional[dict] = None
+    """Wall-clock seconds spent stepping physics, in the range source (render + perception) and in control."""
 
     def column(self, name: str) -> np.ndarray:
         """One trace column by name."""
@@ -197,15 +199,20 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
     x_mount0 = float(mount0[0])
     half_depth = 0.5 * ped_depth
     state = twin.read_state()
+    sensor_s = control_s = physics_s = 0.0
     while True:
         t = twin.time_s
         gap = ped_x - state[ST_MOUNT_X]
         speed = state[ST_SPEED]
         if n % traces_per_control == 0:
+            c0 = time.perf_counter()
             meas = sensor.poll(t, gap)
+            c1 = time.perf_counter()
+            sensor_s += c1 - c0
             if meas is not None:
                 measured, stamp = meas.distance_m, meas.stamp_s
             out = ctl.update(meas, speed)
+            control_s += time.perf_counter() - c1
             if out.braking:
                 driver.release()
                 if onset is None:
@@ -239,7 +246,9 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
             break
         if n >= n_max:
             break
+        p0 = time.perf_counter()
         twin.step(steps_per_trace)
+        physics_s += time.perf_counter() - p0
         state = twin.read_state()
     if loop is not None:
         loop.close()
@@ -247,5 +256,6 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
     speed_col = trace[:, TRACE_COLUMNS.index("speed_mps")]
     trace[:, TRACE_COLUMNS.index("accel_mps2")] = (np.gradient(speed_col, cfg.trace_period_s)
                                                    if n > 1 else 0.0)
+    stages = {"physics_s": physics_s, "sensor_s": sensor_s, "control_s": control_s}
     return BrakeRun(cfg, trace, (ped_x, ped_y), onset, stop_t, collision, impact, contact_t, end_reason,
-                    time.perf_counter() - wall0, twin.total_mass_kg, twin.effective_mass_kg, loop)
+                    time.perf_counter() - wall0, twin.total_mass_kg, twin.effective_mass_kg, loop, stages)
