@@ -5,7 +5,8 @@ axis (m) along the azimuth of the box centre, with a variance from a stated erro
 
 ``ground_plane``
     The ray through the box's bottom-centre pixel meets the flat road ``H`` below the camera (the
-    camera's full pitch and roll from its calibrated rotation in the car are used). First-order error:
+    camera's full pitch and roll from its calibrated rotation in the car are used). The lowest visible
+    point is the near edge of the feet, not the body axis: ``contact_offset_m`` is added. First-order error:
     ``σ_r ≈ r² / (f·H) · sqrt(σ_v² + (f·σ_pitch)²)`` with ``σ_v`` the bottom-edge noise (px) and
     ``σ_pitch`` the unknown ego pitch (rad; braking dives the car). Invalid when the box touches the
     bottom of the image or the ray does not point below the horizon.
@@ -59,6 +60,10 @@ class RangeErrorModel:
         A cue more than this many standard deviations from the others' fused value is dropped.
     bottom_margin_px : float
         Boxes whose bottom edge is closer than this to the image's bottom are truncated, px.
+    contact_offset_m : float
+        Distance from the near edge of the feet (the box's bottom edge) to the body axis, m. 0.20 m:
+        measured in the twin with exact boxes of a standing adult at 5–25 m (the ground-plane range read
+        0.20 m short at every range); a real person's toes sit about as far in front of the ankles.
     """
 
     edge_floor_px: float = 1.0
@@ -69,10 +74,11 @@ class RangeErrorModel:
     dim_rel_std: float = 0.05
     gate_sigma: float = 3.0
     bottom_margin_px: float = 2.0
+    contact_offset_m: float = 0.20
 
     def __post_init__(self) -> None:
         for name in ("edge_floor_px", "edge_rel", "pitch_std_rad", "prior_height_m", "prior_height_rel_std",
-                     "dim_rel_std", "gate_sigma", "bottom_margin_px"):
+                     "dim_rel_std", "gate_sigma", "bottom_margin_px", "contact_offset_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"range error model {name}={v!r}: must be finite and ≥ 0")
@@ -136,7 +142,7 @@ def ground_plane_range(camera: PinholeCamera, box, model: RangeErrorModel = Rang
         return _invalid("ground_plane", "bottom edge at or above the horizon")
     h_cam = camera.height_above_ground_m
     t = h_cam / -d[2]
-    r = t * math.hypot(d[0], d[1])
+    r = t * math.hypot(d[0], d[1]) + model.contact_offset_m
     f = camera.fy_px
     sigma_v = model.edge_std_px(b[3] - b[1])
     std = r * r / (f * h_cam) * math.hypot(sigma_v, f * model.pitch_std_rad)

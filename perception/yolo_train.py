@@ -101,7 +101,7 @@ def train_detector(data_dir: Path, out_weights: Path, cfg: DetectorTrainConfig =
         model = YOLO(str(init_weights) if init_weights is not None else cfg.model)
         model.train(data=str(data_yaml), epochs=cfg.epochs, imgsz=cfg.imgsz, batch=cfg.batch, seed=cfg.seed,
                     deterministic=True, workers=cfg.workers, close_mosaic=cfg.close_mosaic, patience=cfg.patience,
-                    device=cfg.device, fraction=cfg.fraction, pretrained=False, amp=False, plots=False,
+                    device=cfg.device, fraction=cfg.fraction, pretrained=init_weights is not None, amp=False, plots=False,
                     project=str(tmp / "runs"), name="train", exist_ok=True, verbose=verbose, cache=False)
         run_dir = tmp / "runs" / "train"
         best = run_dir / "weights" / "best.pt"

@@ -112,8 +112,9 @@ def register(main: click.Group, bench_group: click.Group) -> None:
                   help="Std of the Gaussian sensor noise added to each frame, digital numbers (0–255 scale).")
     @click.option("--detector", type=click.Path(dir_okay=False, path_type=Path), default=None,
                   help="Detector weights (.pt ultralytics, .onnx YOLOv5/ultralytics export). Default: shipped.")
-    @click.option("--backend", type=click.Choice(["ultralytics", "onnx"]), default="ultralytics", show_default=True,
-                  help="Detector runtime (onnx exports a .pt first).")
+    @click.option("--backend", type=click.Choice(["auto", "ultralytics", "onnx"]), default="auto", show_default=True,
+                  help="Detector runtime: auto (ultralytics for .pt, onnxruntime for .onnx); onnx with a .pt "
+                       "exports it first (cached).")
     @click.option("--imgsz", type=Bounded(64, 1920, "px", integer=True), default=None,
                   help="Detector input size, px (default 416, the shipped model's).")
     @click.option("--box3d", type=click.Path(dir_okay=False, path_type=Path), default=None,

@@ -31,8 +31,9 @@ def test_ground_plane_recovers_the_contact_point_exactly(pitch, r, az):
     foot = np.array([r * math.cos(az), r * math.sin(az), -cam.height_above_ground_m])
     u, v = _project_car(cam, foot)
     box = [u - 5.0, v - 80.0, u + 5.0, v]
-    cue = ground_plane_range(cam, box)
+    cue = ground_plane_range(cam, box, RangeErrorModel(contact_offset_m=0.0))
     assert cue.valid and cue.range_m == pytest.approx(r, rel=1e-9)
+    assert ground_plane_range(cam, box).range_m == pytest.approx(r + RangeErrorModel().contact_offset_m, rel=1e-9)
     # error model: grows like r²; at 25 m well above the 5 m one
     assert cue.std_m > 0
 

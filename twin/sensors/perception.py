@@ -22,7 +22,8 @@ DEFAULT_BOX3D = WEIGHTS_DIR / "box3d_person.pt"
 """Shipped 3D-box network (dimensions + MultiBin orientation)."""
 DEFAULT_IMGSZ = 416
 """Detector input size (long side), px: the size the shipped detector was trained at."""
-BACKENDS = ("ultralytics", "onnx")
+BACKENDS = ("auto", "ultralytics", "onnx")
+"""Detector runtimes: ``auto`` picks ultralytics for ``.pt`` and onnxruntime for ``.onnx``."""
 
 
 def letterbox_shape(frame_hw: tuple[int, int], imgsz: int, stride: int = 32) -> tuple[int, int]:
@@ -49,7 +50,7 @@ def onnx_for(pt_path: Path, shape_hw: tuple[int, int]) -> Path:
     return out
 
 
-def make_detector(weights: Path | None = None, backend: str = "ultralytics", imgsz: int = DEFAULT_IMGSZ,
+def make_detector(weights: Path | None = None, backend: str = "auto", imgsz: int = DEFAULT_IMGSZ,
                   conf: float = 0.25, iou: float = 0.45, frame_hw: tuple[int, int] = (360, 640)):
     """The person detector: ``weights`` (``.pt`` or ``.onnx``; default the shipped one) on ``backend``.
 
@@ -60,6 +61,8 @@ def make_detector(weights: Path | None = None, backend: str = "ultralytics", img
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: allowed {list(BACKENDS)}")
     path = Path(weights) if weights is not None else DEFAULT_DETECTOR
+    if backend == "auto":
+        backend = "onnx" if path.suffix.lower() == ".onnx" else "ultralytics"
     if backend == "onnx" and path.suffix == ".pt":
         load_detector(path, imgsz=imgsz, conf=conf, iou=iou)  # a clear WeightsError before exporting
         path = onnx_for(path, letterbox_shape(frame_hw, imgsz))
