@@ -27,12 +27,14 @@ test-fast: setup
 bench: setup
 	$(BIN)/twin bench physics --out $(OUT)/bench_physics.json
 
-# Reproduce the shipped perception weights (≈ 1 h on 2 CPU cores): detector stage 1 from scratch on
-# dataset seed 1, stage 2 continued on dataset seed 2, then the 3D-box network on dataset seed 1.
+# Reproduce the shipped perception weights (≈ 1.5 h on 2 CPU cores): detector stage 1 from scratch on
+# dataset seed 1, stages 2 and 3 continued on dataset seeds 2 and 3, then the 3D-box network on seed 1.
 weights: setup
 	$(BIN)/twin train-detector --out $(OUT)/weights/yolov5n_stage1.pt --dataset-seed 1 --epochs 12
-	$(BIN)/twin train-detector --out assets/weights/yolov5n_person.pt --dataset-seed 2 --epochs 10 \
+	$(BIN)/twin train-detector --out $(OUT)/weights/yolov5n_stage2.pt --dataset-seed 2 --epochs 10 \
 		--init $(OUT)/weights/yolov5n_stage1.pt
+	$(BIN)/twin train-detector --out assets/weights/yolov5n_person.pt --dataset-seed 3 --epochs 8 \
+		--init $(OUT)/weights/yolov5n_stage2.pt
 	$(BIN)/twin train-box3d --out assets/weights/box3d_person.pt --dataset-seed 1
 
 clean:
