@@ -85,6 +85,9 @@ class LongitudinalConfig:
         Standstill hold torque, N·m (Dataspeed: ≥ 530).
     max_drive_force_n : float
         Drive force meaning 100 % throttle when ``brake_only`` is False, N (assumed).
+    predict_with_rate : bool
+        Predict a measurement that carries a range rate (a tracker's) forward to the tick's time
+        (see :meth:`LongitudinalPD.update`). Measurements without a rate are held either way.
     """
 
     kp: float = 0.8
@@ -99,6 +102,7 @@ class LongitudinalConfig:
     standstill_speed_mps: float = 0.05
     hold_torque_nm: float = BRAKE_HOLD_TORQUE_NM
     max_drive_force_n: float = 7500.0
+    predict_with_rate: bool = True
 
     def __post_init__(self) -> None:
         positive = ("k", "wheel_radius_m", "distance_rate_tau_s", "max_drive_force_n")
@@ -161,8 +165,8 @@ class LongitudinalPD:
             self._rate_mps = raw if self._rate_mps is None else self._rate_mps + a * (raw - self._rate_mps)
         return self._rate_mps
 
-    def update(self, measurement: Optional[RangeMeasurement], ego_speed_mps: float
-               ) -> LongitudinalOutput:
+    def update(self, measurement: Optional[RangeMeasurement], ego_speed_mps: float,
+               time_s: Optional[float] = None) -> LongitudinalOutput:
         """Compute the command for this tick.
 
         Parameters
@@ -171,6 +175,11 @@ class LongitudinalPD:
             Latest pedestrian distance (None: nothing seen yet, or no valid estimate).
         ego_speed_mps : float
             Vehicle speed from the wheel speeds / DBW report, m/s.
+        time_s : float, optional
+            Time of this tick on the measurements' clock. When given and the measurement carries a
+            range rate (a tracker's), the distance is predicted forward to ``time_s``:
+            ``d + rate · (time_s − stamp_s)`` (latency compensation; ``predict_with_rate`` in the config).
+            Without a range rate the latest distance is held, as in the paper.
         """
         cfg = self.config
         error = reference = force = torque = 0.0
@@ -180,7 +189,11 @@ class LongitudinalPD:
                 self._last_stamp_s, self._last_distance_m = measurement.stamp_s, measurement.distance_m
             else:
                 rate = self._rate_mps if measurement.range_rate_mps is None else measurement.range_rate_mps
-            error = measurement.distance_m - cfg.stop_distance_m
+            distance = measurement.distance_m
+            if (cfg.predict_with_rate and time_s is not None and measurement.range_rate_mps is not None
+                    and time_s > measurement.stamp_s):
+                distance += measurement.range_rate_mps * (time_s - measurement.stamp_s)
+            error = distance - cfg.stop_distance_m
             if cfg.derivative == "ego_speed" or rate is None:
                 error_rate = -ego_speed_mps
             else:

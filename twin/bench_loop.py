@@ -2,8 +2,8 @@
 
 The paper's scenario with ``--perception camera`` at each camera rate (default 10 and 15 Hz, 640×360),
 no video and no ground-truth segmentation (they are outputs, not part of the loop). Stages: physics
-(``Twin.step``), render, detect, 3D box, ranging + tracking, control (controller update and the rest
-of the control tick). The raw baseline, measured in the same run, is the same scenario with exact
+(``Twin.step``), render, detect, 3D box, ranging + tracking, control (the controller's update) and
+other (sensor noise, state reads, frame scheduling). The raw baseline, measured in the same run, is the same scenario with exact
 ranging (no camera): its real-time factor shows what the camera costs.
 """
 from __future__ import annotations
@@ -25,7 +25,8 @@ def _stage_seconds(run) -> dict:
     st = run.stage_wall_s
     return {"physics_s": st["physics_s"], "render_s": render, "detect_s": ms("detector_ms"), "box3d_s": ms("box3d_ms"),
             "track_s": ms("ranging_ms") + ms("tracker_ms"),
-            "control_s": st["control_s"] + max(0.0, st["sensor_s"] - render - perception)}
+            "control_s": st["control_s"],
+            "other_s": max(0.0, st["sensor_s"] - render - perception)}
 
 
 def bench_loop(rates_hz=(10.0, 15.0)) -> dict:

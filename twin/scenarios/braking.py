@@ -211,7 +211,7 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
             sensor_s += c1 - c0
             if meas is not None:
                 measured, stamp = meas.distance_m, meas.stamp_s
-            out = ctl.update(meas, speed)
+            out = ctl.update(meas, speed, t)
             control_s += time.perf_counter() - c1
             if out.braking:
                 driver.release()
