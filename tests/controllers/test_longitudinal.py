@@ -80,3 +80,15 @@ def test_controllers_do_not_import_the_simulator():
                 [node.module or ""] if isinstance(node, ast.ImportFrom) else []
             for name in names:
                 assert not name.startswith(("twin", "mujoco", "dm_control")), f"{path} imports {name}"
+
+
+def test_tracked_range_is_predicted_forward_with_its_rate_and_raw_range_is_held():
+    from controllers.longitudinal import LongitudinalConfig, LongitudinalPD, RangeMeasurement
+    tracked = RangeMeasurement(12.0, stamp_s=1.0, variance_m2=0.01, range_rate_mps=-8.0)
+    raw = RangeMeasurement(12.0, stamp_s=1.0, variance_m2=0.01)
+    at_frame = LongitudinalPD().update(tracked, 8.0, time_s=1.0).error_m
+    later = LongitudinalPD().update(tracked, 8.0, time_s=1.1).error_m
+    assert later == pytest.approx(at_frame - 0.8)
+    assert LongitudinalPD().update(raw, 8.0, time_s=1.1).error_m == pytest.approx(at_frame)
+    off = LongitudinalPD(LongitudinalConfig(predict_with_rate=False))
+    assert off.update(tracked, 8.0, time_s=1.1).error_m == pytest.approx(at_frame)
