@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -69,6 +69,10 @@ class PerceptionPipeline:
         Constants of the cues' error models.
     tracker_config : TrackerConfig or None
         None disables tracking (observations only).
+    self_mask : (H, W) bool array or None
+        Pixels where the car's own body (hood, mirror) hides the scene. A box whose bottom edge meets it
+        is treated as cut at the bottom: no ground-plane, height-prior or 3D-box range (its feet are
+        hidden, so every cue would read too far).
     """
 
     detector: object
@@ -76,14 +80,29 @@ class PerceptionPipeline:
     box3d: object | None = None
     error_model: RangeErrorModel = field(default_factory=RangeErrorModel)
     tracker_config: TrackerConfig | None = field(default_factory=TrackerConfig)
+    self_mask: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.self_mask is not None:
+            self.self_mask = np.asarray(self.self_mask, dtype=bool)
+            if self.self_mask.shape != (self.camera.height_px, self.camera.width_px):
+                raise ValueError(f"self_mask: shape {self.self_mask.shape} is not the camera's "
+                                 f"{(self.camera.height_px, self.camera.width_px)}")
         self.tracker = PedestrianTracker(self.tracker_config) if self.tracker_config is not None else None
 
     def reset(self) -> None:
         """Forget every track."""
         if self.tracker is not None:
             self.tracker.reset()
+
+    def bottom_hidden(self, xyxy) -> bool:
+        """Whether the box's bottom edge meets the car's own body (``self_mask``)."""
+        if self.self_mask is None:
+            return False
+        h, w = self.self_mask.shape
+        row = min(h - 1, int(xyxy[3]) + 2)
+        x1, x2 = max(0, int(xyxy[0])), min(w, int(np.ceil(xyxy[2])))
+        return bool(self.self_mask[row, x1:x2].any()) if x2 > x1 else False
 
     def observe(self, rgb: np.ndarray, boxes: list) -> tuple[list[Observation], float, float]:
         """Range the given detector boxes; returns observations and the 3D-box and ranging times (ms)."""
@@ -96,6 +115,11 @@ class PerceptionPipeline:
         obs = []
         for b, s in zip(boxes, solved):
             xyxy = b.xyxy
+            if self.bottom_hidden(xyxy):
+                hidden = RangeCue("", math.nan, math.inf, False, "bottom edge hidden by the car's own body")
+                cues = {name: replace(hidden, source=name) for name in ("ground_plane", "height_prior", "box3d")}
+                obs.append(Observation(b, s, cues, replace(hidden, source="fused"), None, None))
+                continue
             cues = {"ground_plane": ground_plane_range(self.camera, xyxy, self.error_model),
                     "height_prior": height_prior_range(self.camera, xyxy, self.error_model)}
             if s is not None:

@@ -70,3 +70,20 @@ def test_pipeline_refuses_frames_of_the_wrong_size():
         pipe.process(np.zeros((100, 100, 3), np.uint8), 0.0)
     with pytest.raises(ValueError, match="rgb"):
         pipe.process(np.zeros((360, 640), np.uint8), 0.0)
+
+
+def test_boxes_whose_feet_the_car_hides_give_no_range():
+    cam = _camera()
+    mask = np.zeros((360, 640), bool)
+    mask[300:, :320] = True  # the hood, lower left
+    det = _ScriptedDetector(cam, noise_px=0.0)
+    pipe = PerceptionPipeline(det, cam, tracker_config=None, self_mask=mask)
+    assert not pipe.bottom_hidden([400, 100, 420, 297])
+    assert pipe.bottom_hidden([300, 100, 330, 298]) and not pipe.bottom_hidden([300, 100, 330, 290])
+    res = pipe.process(np.zeros((360, 640, 3), np.uint8), 0.0)
+    assert res.observations[0].fused.valid  # the scripted pedestrian stands right of the hood
+    obs, _, _ = pipe.observe(None, [_Box(np.array([300.0, 100.0, 330.0, 298.0]))])
+    assert not obs[0].fused.valid and obs[0].position_car_m is None
+    assert "hidden" in obs[0].fused.reason
+    with pytest.raises(ValueError, match="self_mask"):
+        PerceptionPipeline(det, cam, tracker_config=None, self_mask=np.zeros((10, 10), bool))

@@ -94,3 +94,12 @@ def test_camera_only_options_are_refused_without_the_camera(tmp_path):
                                     "--out", str(tmp_path / "x")])
     assert res.exit_code == 2 and "--camera-hz" in res.output
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.slow
+def test_pedestrian_in_path_is_not_hit_thanks_to_the_self_occlusion_mask():
+    from twin.scenarios.braking import BrakeScenario, run_brake
+    run = run_brake(BrakeScenario(perception="camera", pedestrian_in_path=True))
+    gap = run.column("gap_m")[-1]
+    assert not run.collision and 4.0 <= gap <= 6.0, gap
+    assert run.camera.pipeline.self_mask.any()

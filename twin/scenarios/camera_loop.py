@@ -74,7 +74,8 @@ class CameraLoop:
         self.cam = Camera(twin.model, twin.data, rig.width_px, rig.height_px, twin.pedestrians.geom_owner)
         model = self.cam.model_in_car()
         detector, box3d = models if models is not None else (make_detector(), make_box3d())
-        self.pipeline = make_pipeline(model, detector=detector, box3d=box3d, tracker=tracker)
+        self.pipeline = make_pipeline(model, detector=detector, box3d=box3d, tracker=tracker,
+                                      self_mask=self.cam.self_mask())
         self.mount_x_m = float(model.position_in_car_m[0])
         self._noise = np.random.default_rng([seed, 0x0015E])
         self.rows: list[dict] = []

@@ -104,6 +104,16 @@ class Camera:
         """H×W geom ids (−1: no geom) of the current state."""
         return self._geom_ids(self.option)
 
+    def self_mask(self) -> np.ndarray:
+        """H×W boolean mask of the pixels where the car's own body is seen (the camera's blind region).
+
+        Fixed for a rigidly mounted camera; on the car it is a calibration image of the hood.
+        """
+        ids = self.render_segmentation()
+        car_root = self.model.body(f"{CAR_PREFIX}chassis").rootid
+        body_root = self.model.body_rootid[self.model.geom_bodyid[np.maximum(ids, 0)]]
+        return (ids >= 0) & (body_root == car_root)
+
     def render_isolated(self, owner: int) -> np.ndarray:
         """H×W boolean mask of pedestrian ``owner`` drawn alone (no occluders): its full silhouette."""
         if self.owner_of_geom is None:

@@ -79,9 +79,9 @@ def make_box3d(weights: Path | None = None):
 
 
 def make_pipeline(camera: PinholeCamera, detector=None, box3d=None, tracker: bool = True,
-                  tracker_config: TrackerConfig | None = None) -> PerceptionPipeline:
+                  tracker_config: TrackerConfig | None = None, self_mask=None) -> PerceptionPipeline:
     """A :class:`PerceptionPipeline` with the shipped models unless others are given."""
     detector = detector if detector is not None else make_detector()
     box3d = box3d if box3d is not None else make_box3d()
     cfg = (tracker_config or TrackerConfig()) if tracker else None
-    return PerceptionPipeline(detector=detector, camera=camera, box3d=box3d, tracker_config=cfg)
+    return PerceptionPipeline(detector=detector, camera=camera, box3d=box3d, tracker_config=cfg, self_mask=self_mask)
