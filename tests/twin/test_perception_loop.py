@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -91,7 +92,7 @@ def test_eval_perception_refuses_missing_and_corrupt_weights(tmp_path):
 
 def test_shipped_weights_detect_the_rendered_pedestrian():
     from twin.scenarios.render_scenes import SceneOptions, build_script
-    from twin.scenarios.perception_eval import box_iou
+    from perception.yolo_decode import box_iou
     from twin.sensors.camera import Camera
     from twin.sensors.ground_truth import pedestrian_labels
     from twin.sensors.perception import make_detector
@@ -107,5 +108,5 @@ def test_shipped_weights_detect_the_rendered_pedestrian():
         gt = pedestrian_labels(cam, twin.pedestrians, t, full_silhouettes=False)[0]["bbox_visible"]
         boxes = det.detect(cam.render_rgb())
         assert boxes, f"no detection at t={t}"
-        assert max(box_iou(b.xyxy, gt) for b in boxes) >= 0.5
+        assert box_iou(np.array([b.xyxy for b in boxes]), gt).max() >= 0.5
     cam.close()

@@ -16,7 +16,8 @@ import numpy as np
 
 from perception.tracking import EgoPose
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
-from twin.sensors.camera import Camera
+from perception.yolo_decode import box_iou
+from twin.sensors.camera import Camera, add_sensor_noise
 from twin.sensors.camera_range import CameraRange, CameraRangeParams, FrameRecord
 from twin.sensors.ground_truth import pedestrian_labels
 from twin.vehicle.actuation import S_BRAKE_REQ
@@ -33,14 +34,6 @@ def camera_pedestrian(x_m: float, y_m: float, seed: int) -> PedestrianSpec:
     rng = np.random.default_rng([seed, 0xCA4E])
     return PedestrianSpec(Motion(start=(x_m, y_m), heading_rad=math.pi), appearance=random_appearance(rng),
                           height_scale=float(rng.uniform(0.92, 1.08)))
-
-
-def _iou(a, b) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 class CameraLoop:
@@ -93,10 +86,7 @@ class CameraLoop:
         t0 = time.perf_counter()
         rgb = self.cam.render_rgb()
         self.render_ms.append(1e3 * (time.perf_counter() - t0))
-        if NOISE_DN > 0:
-            noisy = rgb.astype(np.float32) + self._noise.normal(0.0, NOISE_DN, rgb.shape).astype(np.float32)
-            rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
-        return rgb
+        return add_sensor_noise(rgb, self._noise, NOISE_DN)
 
     def _pose(self) -> EgoPose:
         s = self.twin.read_state()
@@ -110,7 +100,8 @@ class CameraLoop:
             labels = pedestrian_labels(self.cam, self.twin.pedestrians, rec.stamp_s, full_silhouettes=False)
             gt_box = labels[0]["bbox_visible"] if labels else None
             if gt_box is not None:
-                best_iou = max((_iou(o.box.xyxy, gt_box) for o in rec.result.observations), default=0.0)
+                boxes = [o.box.xyxy for o in rec.result.observations]
+                best_iou = float(box_iou(np.array(boxes), gt_box).max()) if boxes else 0.0
         near = [o for o in rec.result.observations if o.position_car_m is not None]
         raw = min((float(o.position_car_m[0]) - self.mount_x_m for o in near), default=math.nan)
         self.rows.append({

@@ -34,7 +34,8 @@ from twin.artifacts import atomic_output_dir, write_csv, write_json
 from twin.scene.compose import CameraRig, SceneSpec
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
 from twin.scene.road import RoadSpec
-from twin.sensors.camera import Camera
+from perception.yolo_decode import box_iou
+from twin.sensors.camera import Camera, add_sensor_noise
 from twin.sensors.ground_truth import pedestrian_labels
 from twin.sim import Twin, TwinConfig
 
@@ -80,15 +81,6 @@ class PerceptionEvalConfig:
             raise ValueError(f"noise_dn={self.noise_dn!r}: allowed range [0, 50]")
         if not (0.0 < self.iou_threshold < 1.0):
             raise ValueError(f"iou_threshold={self.iou_threshold!r}: allowed range (0, 1)")
-
-
-def box_iou(a, b) -> float:
-    """IoU of two [x_min, y_min, x_max, y_max] boxes."""
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 def _error_stats(est: np.ndarray, truth: np.ndarray, n_frames: int) -> dict:
@@ -180,9 +172,7 @@ def _run_one(cfg: PerceptionEvalConfig, lighting: str, seed: int, detector, box3
             twin.pedestrians.set_motion(0, Motion(start=(rig.x_m + r, rig.lateral_m), heading_rad=heading))
             twin.pedestrians.update(t)
             rgb = cam.render_rgb()
-            if cfg.noise_dn > 0:
-                noisy = rgb.astype(np.float32) + noise_rng.normal(0.0, cfg.noise_dn, rgb.shape).astype(np.float32)
-                rgb = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+            rgb = add_sensor_noise(rgb, noise_rng, cfg.noise_dn)
             labels = pedestrian_labels(cam, twin.pedestrians, t, full_silhouettes=False)
             lab = labels[0] if labels else None
             gt_box = lab["bbox_visible"] if lab else None
@@ -190,11 +180,10 @@ def _run_one(cfg: PerceptionEvalConfig, lighting: str, seed: int, detector, box3
             true_range = math.hypot(lab["world_xy_m"][0] - pos[0], lab["world_xy_m"][1] - pos[1]) if lab else math.nan
             res = pipe.process(rgb, t)
             best_iou, best = 0.0, None
-            if gt_box is not None:
-                for o in res.observations:
-                    iou = box_iou(o.box.xyxy, gt_box)
-                    if iou > best_iou:
-                        best_iou, best = iou, o
+            if gt_box is not None and res.observations:
+                ious = box_iou(np.array([o.box.xyxy for o in res.observations]), gt_box)[:, 0]
+                k_best = int(np.argmax(ious))
+                best_iou, best = float(ious[k_best]), res.observations[k_best]
             matched = best is not None and best_iou >= cfg.iou_threshold
             row = {"lighting": lighting, "seed": seed, "t_s": t, "range_index": k, "true_range_m": true_range,
                    "gt_visible": gt_box is not None, "n_detections": len(res.observations), "matched": matched,

@@ -22,6 +22,14 @@ HIDDEN_GROUP = 4
 _CV_FROM_MJ = np.diag([1.0, -1.0, -1.0])
 
 
+def add_sensor_noise(rgb: np.ndarray, rng: np.random.Generator, std_dn: float) -> np.ndarray:
+    """A copy of a uint8 frame with zero-mean Gaussian noise of ``std_dn`` digital numbers (0–255 scale)."""
+    if std_dn <= 0:
+        return rgb
+    noisy = rgb.astype(np.float32) + rng.normal(0.0, std_dn, rgb.shape).astype(np.float32)
+    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+
+
 class RenderError(RuntimeError):
     """Off-screen rendering could not start."""
 
