@@ -27,18 +27,29 @@ def _dataset(data: Path | None, n: int, seed: int, tmp: Path) -> Path:
     return out
 
 
+def _training_data_options(f):
+    """``--data``, ``--dataset-n`` and ``--dataset-seed``, shared by the training commands."""
+    for decorator in reversed((
+        click.option("--data", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
+                     help="A `twin dataset` folder (2D labels and labels3d). Default: generate one with "
+                          "--dataset-n/--dataset-seed."),
+        click.option("--dataset-n", type=Bounded(10, 1_000_000, integer=True), default=DETECTOR_RECIPE["dataset_n"],
+                     show_default=True, help="Images to generate when --data is not given."),
+        click.option("--dataset-seed", type=Bounded(0, 2**32 - 1, integer=True),
+                     default=DETECTOR_RECIPE["dataset_seed"], show_default=True,
+                     help="Seed of the generated dataset."),
+    )):
+        f = decorator(f)
+    return f
+
+
 def register(main: click.Group, bench_group: click.Group) -> None:
     """Add the perception commands to the ``twin`` group and its ``bench`` subgroup."""
 
     @main.command("train-detector")
     @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
                   help="Weights file to write (.pt); a <stem>.train.json report goes beside it.")
-    @click.option("--data", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
-                  help="A `twin dataset` folder. Default: generate one with --dataset-n/--dataset-seed.")
-    @click.option("--dataset-n", type=Bounded(10, 1_000_000, integer=True), default=DETECTOR_RECIPE["dataset_n"],
-                  show_default=True, help="Images to generate when --data is not given.")
-    @click.option("--dataset-seed", type=Bounded(0, 2**32 - 1, integer=True),
-                  default=DETECTOR_RECIPE["dataset_seed"], show_default=True, help="Seed of the generated dataset.")
+    @_training_data_options
     @click.option("--model", type=click.Choice(["yolov5n.yaml", "yolov5s.yaml"]), default="yolov5n.yaml",
                   show_default=True, help="Network definition (built from scratch; nothing is downloaded).")
     @click.option("--epochs", type=Bounded(1, 1000, integer=True), default=DETECTOR_RECIPE["epochs"], show_default=True)
@@ -76,12 +87,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
     @main.command("train-box3d")
     @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
                   help="Weights file to write (.pt); a <stem>.train.json report goes beside it.")
-    @click.option("--data", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
-                  help="A `twin dataset` folder (uses labels3d). Default: generate one as train-detector does.")
-    @click.option("--dataset-n", type=Bounded(10, 1_000_000, integer=True), default=DETECTOR_RECIPE["dataset_n"],
-                  show_default=True)
-    @click.option("--dataset-seed", type=Bounded(0, 2**32 - 1, integer=True),
-                  default=DETECTOR_RECIPE["dataset_seed"], show_default=True)
+    @_training_data_options
     @click.option("--epochs", type=Bounded(1, 1000, integer=True), default=BOX3D_RECIPE["epochs"], show_default=True)
     @click.option("--dim-weight", type=Bounded(0, 100), default=BOX3D_RECIPE["w_dim"], show_default=True,
                   help="Loss weight of the dimension residual (the paper uses 0.6).")

@@ -20,6 +20,7 @@ from perception.yolo_decode import box_iou
 from twin.sensors.camera import Camera, add_sensor_noise
 from twin.sensors.camera_range import CameraRange, CameraRangeParams, FrameRecord
 from twin.sensors.ground_truth import pedestrian_labels
+from twin.sensors.overlay import annotate_frame
 from twin.vehicle.actuation import S_BRAKE_REQ
 from twin.vehicle.step import ST_CHASSIS_X, ST_CHASSIS_Y, ST_MOUNT_X, ST_SPEED, ST_YAW
 
@@ -115,25 +116,17 @@ class CameraLoop:
             self._writer.write(self._annotate(rec, gt_box, true_gap))
 
     def _annotate(self, rec: FrameRecord, gt_box, true_gap: float) -> np.ndarray:
-        import cv2
-        img = np.ascontiguousarray(rec.rgb[:, :, ::-1])
-        red, green, white = (0, 0, 255), (0, 200, 0), (255, 255, 255)
-        if gt_box is not None:
-            cv2.rectangle(img, (int(gt_box[0]), int(gt_box[1])), (int(gt_box[2]), int(gt_box[3])), green, 1)
-        for o in rec.result.observations:
-            x1, y1, x2, y2 = (int(round(v)) for v in o.box.xyxy)
-            cv2.rectangle(img, (x1, y1), (x2, y2), red, 2)
-            if o.fused.valid:
-                cv2.putText(img, f"{o.fused.range_m:.1f} m", (x1, max(12, y1 - 5)), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                            red, 1)
+        m = rec.measurement
+        if m is None:
+            target = "no target"
+        elif m.range_rate_mps is not None:
+            target = f"track {m.distance_m:5.1f} m  rate {m.range_rate_mps:+.1f} m/s"
+        else:
+            target = f"range {m.distance_m:5.1f} m"
         brake_nm = float(self.twin.actuation.state[S_BRAKE_REQ])
-        track = (f"track {rec.measurement.distance_m:5.1f} m  rate {rec.measurement.range_rate_mps:+.1f} m/s"
-                 if rec.measurement is not None and rec.measurement.range_rate_mps is not None
-                 else f"range {rec.measurement.distance_m:5.1f} m" if rec.measurement is not None else "no target")
-        for k, text in enumerate((f"t {rec.stamp_s:5.2f} s   true gap {true_gap:5.1f} m", track,
-                                  f"brake cmd {brake_nm:6.0f} N.m")):
-            cv2.putText(img, text, (8, 18 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.5, white, 1)
-        return img
+        return annotate_frame(rec.rgb, gt_box, rec.result.observations,
+                              (f"t {rec.stamp_s:5.2f} s   true gap {true_gap:5.1f} m", target,
+                               f"brake cmd {brake_nm:6.0f} N.m"))
 
     def metrics(self, measured_range_rmse_m: float | None) -> dict:
         """The ``perception`` block of ``metrics.json``."""

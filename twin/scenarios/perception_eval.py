@@ -37,6 +37,7 @@ from twin.scene.road import RoadSpec
 from perception.yolo_decode import box_iou
 from twin.sensors.camera import Camera, add_sensor_noise
 from twin.sensors.ground_truth import pedestrian_labels
+from twin.sensors.overlay import annotate_frame
 from twin.sim import Twin, TwinConfig
 
 EVAL_SEED_TAG = 0x5EED_E7A1
@@ -126,21 +127,6 @@ def _check_targets(per_range: dict) -> dict:
             "all_met": all(all(c.values()) for c in checks.values())}
 
 
-def _annotate(rgb: np.ndarray, gt_box, observations, true_range_m: float) -> np.ndarray:
-    """BGR copy of a frame with the true box (green) and the detections with their fused range (red)."""
-    import cv2
-    img = np.ascontiguousarray(rgb[:, :, ::-1])
-    if gt_box is not None:
-        cv2.rectangle(img, (int(gt_box[0]), int(gt_box[1])), (int(gt_box[2]), int(gt_box[3])), (0, 200, 0), 1)
-    for o in observations:
-        x1, y1, x2, y2 = (int(round(v)) for v in o.box.xyxy)
-        cv2.rectangle(img, (x1, y1), (x2, y2), (0, 0, 255), 1)
-        label = f"{o.box.score:.2f} {o.fused.range_m:.1f} m" if o.fused.valid else f"{o.box.score:.2f}"
-        cv2.putText(img, label, (x1, max(10, y1 - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 255), 1)
-    cv2.putText(img, f"true {true_range_m:.1f} m", (8, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1)
-    return img
-
-
 def _run_one(cfg: PerceptionEvalConfig, lighting: str, seed: int, detector, box3d, tracker: bool,
              samples: dict | None = None) -> list[dict]:
     from twin.sensors.perception import make_pipeline
@@ -200,7 +186,8 @@ def _run_one(cfg: PerceptionEvalConfig, lighting: str, seed: int, detector, box3
             row["tracked_m"] = tracked
             row.update(res.timings_ms)
             if samples is not None and j == n_per // 2:
-                samples[f"{lighting}_seed{seed}_{r:g}m.png"] = _annotate(rgb, gt_box, res.observations, true_range)
+                samples[f"{lighting}_seed{seed}_{r:g}m.png"] = annotate_frame(
+                    rgb, gt_box, res.observations, (f"true {true_range:.1f} m",))
             rows.append(row)
     cam.close()
     return rows
