@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Literal, Optional
+from typing import Callable, Literal, Optional
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -143,11 +143,14 @@ def footprints_overlap(car_xy, car_yaw: float, ped_xy, ped_depth: float, ped_wid
 
 
 def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, video_path=None,
-              ground_truth: bool = True) -> BrakeRun:
+              ground_truth: bool = True, on_command: Optional[Callable[[float, DbwCommand], None]] = None
+              ) -> BrakeRun:
     """Run one braking test; ``twin`` may be reused across runs with the same :func:`scene_for`.
 
     With ``perception="camera"``: ``models`` = (detector, box3d) already loaded (default: the shipped
     ones), ``video_path`` for an annotated MP4, ``ground_truth`` to score detections each frame.
+    ``on_command(time_s, command)`` is called with every command the twin applies, at the control rate
+    (the HIL mirror puts them on the bus); an exception it raises ends the run.
     """
     twin = twin or Twin(scene_for(cfg))
     wall0 = time.perf_counter()
@@ -220,6 +223,8 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
             throttle = driver.update(speed, cfg.control_period_s) if driver.active else out.command.throttle
             cmd = DbwCommand(brake=out.command.brake, throttle=throttle)
             twin.command(cmd)
+            if on_command is not None:
+                on_command(t, cmd)
             pedal = cmd.brake.value if cmd.brake.cmd_type == CmdType.PEDAL else 0.0
             throttle_pedal = cmd.throttle.value if cmd.throttle.cmd_type == CmdType.PEDAL else 0.0
         bumper_gap = ped_x - half_depth - state[ST_BUMPER_X]
