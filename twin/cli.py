@@ -234,9 +234,10 @@ def bench_render_cmd(out, frames, repeats) -> None:
                f"{result['gpu'] or 'none'}; written {out}")
 
 
-from twin.cli_perception import register as _register_perception  # noqa: E402
+from twin import cli_hil, cli_lanes, cli_lateral, cli_perception  # noqa: E402
 
-_register_perception(main, bench_group)
+for _module in (cli_perception, cli_lateral, cli_lanes, cli_hil):
+    _module.register(main, bench_group)
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -1,0 +1,8 @@
+"""``twin`` HIL / CAN commands: hil, ecu, can-decode, bench can."""
+from __future__ import annotations
+
+import click
+
+
+def register(main: click.Group, bench_group: click.Group) -> None:
+    """Add these commands to the ``twin`` group and its ``bench`` subgroup."""
