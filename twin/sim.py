@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
+from controllers.bicycle import BicycleParams
 from controllers.dbw import DbwCommand
 from twin.actors import Pedestrians, Props
 from twin.scene.compose import CAR_PREFIX, SceneSpec, build_scene
@@ -208,6 +209,45 @@ class Twin:
         tire = self.config.vehicle.tire
         c = [cornering_stiffness_n_per_rad(fz, self.surface, tire) for fz in self.static_loads_n]
         return c[0] + c[1], c[2] + c[3]
+
+    def bicycle_params(self) -> BicycleParams:
+        """The linear single-track model's parameters of this car, from the compiled model at rest.
+
+        Mass and the centre of mass from the bodies; axle distances from the hub sites; yaw inertia
+        about the centre of mass summed over every body (wheels included); axle cornering stiffness
+        from the tire model at the static loads.
+        """
+        m, d = self.model, self.data
+        root = m.body_rootid[self._chassis]
+        bodies = [b for b in range(m.nbody) if m.body_rootid[b] == root and m.body_mass[b] > 0.0]
+        mass = np.array([m.body_mass[b] for b in bodies])
+        pos = np.array([d.xipos[b] for b in bodies])
+        com = mass @ pos / mass.sum()
+        iz = 0.0
+        for b, mb, p in zip(bodies, mass, pos):
+            r = d.ximat[b].reshape(3, 3)
+            iz += float((r @ np.diag(m.body_inertia[b]) @ r.T)[2, 2]) + mb * float((p[0] - com[0]) ** 2 + (p[1] - com[1]) ** 2)
+        xm = d.xmat[self._chassis].reshape(3, 3)
+        hubs = self._sd[self._sensor_adr[:, 0][:, None] + np.arange(3)]
+        along = (hubs - com) @ xm[:, 0]
+        cf, cr = self.axle_cornering_stiffness_n_per_rad()
+        return BicycleParams(mass_kg=float(mass.sum()), yaw_inertia_kg_m2=float(iz), lf_m=float(along[:2].mean()),
+                             lr_m=float(-along[2:].mean()), cf_n_per_rad=float(cf), cr_n_per_rad=float(cr),
+                             steering_ratio=STEERING_RATIO)
+
+    @property
+    def yaw_rate_rad_s(self) -> float:
+        """Yaw rate of the chassis about the world vertical, rad/s (what a gyro's z reads on flat ground)."""
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, self._chassis, vel, 0)
+        return float(vel[2])
+
+    @property
+    def lateral_velocity_mps(self) -> float:
+        """Lateral velocity of the centre of mass along the chassis y axis, m/s (positive left)."""
+        v = self._sd[self._com_adr:self._com_adr + 3]
+        xm = self.data.xmat[self._chassis]
+        return float(v[0] * xm[1] + v[1] * xm[4] + v[2] * xm[7])
 
     @property
     def total_mass_kg(self) -> float:
