@@ -93,6 +93,11 @@ class LateralConfig:
         Steering-wheel angle and rate limits, rad and rad/s (DBW: 8.2 and 8.7).
     control_period_s : float
         Time between updates, s (the rate limit is applied per update).
+    predict_to_now : bool
+        When an update carries ``time_s`` and the measurement a ``stamp_s``, move the measurement
+        forward to ``time_s`` with the speed and yaw rate (dead reckoning over the latency).
+    max_prediction_s : float
+        Longest such prediction, s (older measurements are predicted this far only).
     """
 
     vehicle: BicycleParams
@@ -107,6 +112,8 @@ class LateralConfig:
     max_steering_wheel_angle_rad: float = STEERING_WHEEL_ANGLE_MAX_RAD
     max_steering_wheel_rate_rad_s: float = 6.0
     control_period_s: float = 0.02
+    predict_to_now: bool = True
+    max_prediction_s: float = 0.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.vehicle, BicycleParams):
@@ -116,7 +123,7 @@ class LateralConfig:
                                  "max_lateral_accel_mps2": (0.1, 12.0),
                                  "max_steering_wheel_angle_rad": (0.01, STEERING_WHEEL_ANGLE_MAX_RAD),
                                  "max_steering_wheel_rate_rad_s": (0.01, STEERING_WHEEL_RATE_MAX_RAD_S),
-                                 "control_period_s": (1e-4, 1.0)})
+                                 "control_period_s": (1e-4, 1.0), "max_prediction_s": (0.0, 5.0)})
 
     def gains_at(self, speed_mps: float) -> tuple[float, float]:
         """Outer ``(kp, kd)`` in effect at ``speed_mps``."""
@@ -146,6 +153,15 @@ class LateralOutput:
     """Whether the angle, rate or lateral-acceleration limit was active."""
 
 
+def predict_measurement(m: LateralMeasurement, dt_s: float, speed_mps: float,
+                        yaw_rate_rad_s: float) -> LateralMeasurement:
+    """``m`` moved forward by ``dt_s`` at constant speed and yaw rate along a constant-curvature path."""
+    heading = m.heading_rad + (yaw_rate_rad_s - speed_mps * m.curvature_1pm) * dt_s
+    offset = m.offset_m + speed_mps * math.sin(0.5 * (m.heading_rad + heading)) * dt_s
+    stamp = None if m.stamp_s is None else m.stamp_s + dt_s
+    return LateralMeasurement(offset, heading, m.curvature_1pm, stamp)
+
+
 class LateralController:
     """Nested lateral controller: PD on lateral position → yaw-rate reference → P(+feedforward) → steering."""
 
@@ -158,7 +174,7 @@ class LateralController:
         self._last_delta = float(road_wheel_angle_rad)
 
     def update(self, measurement: LateralMeasurement, speed_mps: float, yaw_rate_rad_s: float,
-               target_offset_m: float = 0.0) -> LateralOutput:
+               target_offset_m: float = 0.0, time_s: Optional[float] = None) -> LateralOutput:
         """One control step.
 
         Parameters
@@ -171,9 +187,15 @@ class LateralController:
             Measured yaw rate, rad/s (gyro).
         target_offset_m : float
             Offset from the path to hold, m, positive left (a lane change is a step in it).
+        time_s : float, optional
+            Time now, s (see ``predict_to_now``).
         """
         c, p = self.config, self.config.vehicle
         v = max(float(speed_mps), MIN_SPEED_MPS)
+        if c.predict_to_now and time_s is not None and measurement.stamp_s is not None:
+            age = min(max(float(time_s) - measurement.stamp_s, 0.0), c.max_prediction_s)
+            if age > 0.0:
+                measurement = predict_measurement(measurement, age, float(speed_mps), float(yaw_rate_rad_s))
         kp, kd = c.gains_at(v)
         error = float(target_offset_m) - measurement.offset_m
         v_y = sideslip_velocity_for_yaw_rate(p, v, yaw_rate_rad_s) if c.sideslip_compensation else 0.0

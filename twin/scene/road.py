@@ -26,6 +26,9 @@ from twin.validation import check_ranges
 ROAD_GROUP = 1
 """Geom group of the road, kerbs, sidewalks and props."""
 
+MAX_ARC_RAD = math.radians(330.0)
+"""Largest angle a curved road may turn through, rad (so that its end stays clear of its lead-in)."""
+
 ROAD_SURFACE_Z_M = 0.002
 """Height at which the road surface is drawn (above the ground plane, to avoid z-fighting), m."""
 
@@ -77,6 +80,10 @@ class RoadSpec:
             raise ValueError(f"road start_x_m={self.start_x_m!r}: must be finite")
         if self.kind == "curved" and not (math.isfinite(self.radius_m) and abs(self.radius_m) >= 20.0):
             raise ValueError(f"road radius_m={self.radius_m!r}: allowed |radius| ≥ 20 m (sign: left > 0, right < 0)")
+        if self.kind == "curved" and self.length_m - self.lead_in_m > MAX_ARC_RAD * abs(self.radius_m):
+            raise ValueError(f"road length_m={self.length_m!r}: the curve may turn at most "
+                             f"{math.degrees(MAX_ARC_RAD):.0f}°, so length_m ≤ lead_in_m + "
+                             f"{MAX_ARC_RAD * abs(self.radius_m):.1f} m at radius {self.radius_m} m")
         for c in self.asphalt_rgb:
             if not 0.0 <= c <= 1.0:
                 raise ValueError(f"road asphalt_rgb={self.asphalt_rgb!r}: each channel in [0, 1]")
@@ -108,16 +115,36 @@ class RoadSpec:
         lat = np.asarray(lateral_m, dtype=float)
         return x - np.sin(h) * lat, y + np.cos(h) * lat, h
 
-    def to_road(self, x_m: float, y_m: float) -> tuple[float, float]:
-        """(s, lateral) road coordinates of a world point near the road (inverse of :meth:`point`)."""
+    def to_road(self, x_m: float, y_m: float, s_hint_m: float | None = None) -> tuple[float, float]:
+        """(s, lateral) road coordinates of a world point near the road (inverse of :meth:`point`).
+
+        On a curved road both the lead-in and the arc are candidates. With ``s_hint_m`` (e.g. the last
+        known arc length of a moving car) the candidate nearer that arc length wins; otherwise the one
+        the point lies closer to (smaller |lateral|), so an arc that turns past 180° back over the
+        lead-in's x range is still read right.
+        """
         k = self.curvature_1pm
         s_lead = x_m - self.start_x_m
-        if not k or s_lead <= self.lead_in_m:
+        if not k:
             return float(s_lead), float(y_m)
+        sign = math.copysign(1.0, k)
         cx, cy = self.start_x_m + self.lead_in_m, 1.0 / k
-        ang = math.atan2((x_m - cx) * math.copysign(1, k), math.copysign(1, k) * (cy - y_m))
+        ang = math.atan2(x_m - cx, sign * (cy - y_m)) % (2.0 * math.pi)
+        arc_end = (self.length_m - self.lead_in_m) * abs(k)
+        if ang > 0.5 * (arc_end + 2.0 * math.pi):
+            ang -= 2.0 * math.pi                        # just before the curve's start: a negative angle
         dist = math.hypot(x_m - cx, y_m - cy)
-        return float(self.lead_in_m + ang / abs(k)), float((abs(1.0 / k) - dist) * math.copysign(1, k))
+        arc = (self.lead_in_m + ang / abs(k), (abs(1.0 / k) - dist) * sign)
+        if s_lead <= self.lead_in_m:
+            if ang <= 0.0:
+                straight_wins = True                   # before the curve's start
+            elif s_hint_m is not None:
+                straight_wins = abs(s_lead - s_hint_m) <= abs(arc[0] - s_hint_m)
+            else:
+                straight_wins = abs(y_m) <= abs(arc[1])
+            if straight_wins:
+                return float(s_lead), float(y_m)
+        return float(arc[0]), float(arc[1])
 
     def surface_height_m(self, x_m: float, y_m: float) -> float:
         """Height of the walkable surface at world (x, y): road top, sidewalk top, or the verge (0), m."""
