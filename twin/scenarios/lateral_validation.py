@@ -112,7 +112,7 @@ def plot_poles(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     cases = results["cases"]
-    fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 4.5), squeeze=False)
+    fig, axes = plt.subplots(1, len(cases), figsize=(5.5 * len(cases), 4.8), squeeze=False, layout="constrained")
     for ax, (name, case) in zip(axes[0], cases.items()):
         for row in case["per_speed"]:
             z = np.array(row["poles"])
