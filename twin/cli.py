@@ -14,6 +14,7 @@ _OPTION_OF_FIELD = {
     "perception": "--perception", "seed": "--seed", "kp": "--kp", "kd": "--kd", "k": "--k",
     "surface": "--surface", "derivative": "--derivative", "max_time_s": "--max-time", "timestep_s": "--timestep",
     "camera_hz": "--camera-hz", "latency": "--latency", "fixed_latency_s": "--fixed-latency",
+    "lateral": "--lateral", "road": "--road", "radius_m": "--radius",
 }
 
 
@@ -76,9 +77,16 @@ def main() -> None:
               help="Capture + inference latency of the fixed model, s.")
 @click.option("--no-tracker", is_flag=True, help="Feed raw per-frame camera ranges to the controller.")
 @click.option("--no-video", is_flag=True, help="Skip video.mp4 of a camera run.")
+@click.option("--lateral", type=click.Choice(["none", "keep"]), default="none", show_default=True,
+              help="Lateral control: none (wheel straight) or keep (the nested lateral controller holds the lane "
+                   "centre from exact lane measurements; --perception truth or noisy).")
+@click.option("--road", type=click.Choice(["straight", "curved"]), default="straight", show_default=True,
+              help="Road shape; curved needs --lateral keep. Distances then run along the road.")
+@click.option("--radius", type=Bounded(-5000, 5000, "m"), default=150.0, show_default=True,
+              help="Curve radius with --road curved, m (|R| ≥ 20; > 0 turns left). The curve starts 10 m ahead.")
 def brake_cmd(speed, pedestrian_distance, stop_distance, perception, seed, kp, kd, k_gain, pedestrian_in_path,
               ideal, surface, derivative, max_time, out, no_plots, camera_hz, latency, fixed_latency, no_tracker,
-              no_video) -> None:
+              no_video, lateral, road, radius) -> None:
     """One pedestrian braking run; writes metrics.json, trace.csv and plots to --out."""
     if stop_distance >= pedestrian_distance:
         raise click.BadParameter(
@@ -90,6 +98,7 @@ def brake_cmd(speed, pedestrian_distance, stop_distance, perception, seed, kp, k
                             perception=perception, seed=seed, kp=kp, kd=kd, k=k_gain,
                             pedestrian_in_path=pedestrian_in_path, ideal=ideal, surface=surface,
                             derivative=derivative, max_time_s=max_time, camera_hz=camera_hz, latency=latency,
+                            lateral=lateral, road=road, radius_m=radius,
                             fixed_latency_s=fixed_latency, tracker=not no_tracker)
     except ValidationError as err:
         raise _usage_from_validation(err) from None
@@ -113,6 +122,10 @@ def brake_cmd(speed, pedestrian_distance, stop_distance, perception, seed, kp, k
         dr = p["detection_rate"]
         click.echo(f"camera: {p['frames']} frames, detection rate {dr if dr is None else round(dr, 3)}, "
                    f"brake reversals {metrics['brake_reversals']}, tracker {p['tracker']}")
+    if "lateral" in metrics:
+        lat = metrics["lateral"]
+        click.echo(f"lane keeping: RMS lateral error {lat['rms_lateral_error_m']:.3f} m, max "
+                   f"{lat['max_lateral_error_m']:.3f} m")
     click.echo(f"outputs in {out}/: metrics.json, trace.csv" + ("" if no_plots else
                ", summary.png, distance.png, speed.png, brake.png")
                + (", video.mp4, perception.csv, timing.json" if perception == "camera" else ""))

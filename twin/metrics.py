@@ -83,7 +83,7 @@ def brake_metrics(run) -> dict:
         truth_at_stamp = np.interp(stamp[valid], t, gap)
         range_rmse = float(np.sqrt(np.mean((measured[valid] - truth_at_stamp) ** 2)))
     sim_time = float(t[-1]) if len(t) else 0.0
-    return {
+    out = {
         "final_gap_m": float(gap[-1]),
         "final_bumper_gap_m": float(run.column("bumper_gap_m")[-1]),
         "collision": bool(run.collision),
@@ -104,3 +104,10 @@ def brake_metrics(run) -> dict:
         "wall_time_s": float(run.wall_time_s),
         "real_time_factor": float(sim_time / run.wall_time_s) if run.wall_time_s > 0 else None,
     }
+    if getattr(cfg, "lateral", "none") == "keep":
+        lane = run.column("lane_offset_m")
+        out["lateral"] = {"road": cfg.road, "radius_m": cfg.radius_m if cfg.road == "curved" else None,
+                          "rms_lateral_error_m": float(np.sqrt(np.mean(lane ** 2))),
+                          "max_lateral_error_m": float(np.max(np.abs(lane))),
+                          "max_steering_wheel_angle_rad": float(np.max(np.abs(run.column("steering_wheel_angle_rad"))))}
+    return out

@@ -200,6 +200,10 @@ class Twin:
         """World position of the roof-rack sensor mount, m."""
         return self.data.site_xpos[self._mount_site].copy()
 
+    def bumper_pos(self) -> np.ndarray:
+        """World position of the front bumper's centre, m."""
+        return self.data.site_xpos[self._bumper_site].copy()
+
     def wheel_speeds_rad_s(self) -> np.ndarray:
         """Spin rates of the four wheels (FL, FR, RL, RR), rad/s."""
         return self.data.qvel[self._spin_dofs].copy()

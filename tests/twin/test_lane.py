@@ -151,3 +151,29 @@ def test_cli_lateral_analysis(tmp_path):
     assert all(g["within_tolerance"] for g in r["yaw_rate_gain"])
     assert (tmp_path / "a" / "poles.png").stat().st_size > 1000
     assert math.isfinite(r["cases"]["camera"]["min_damping"])
+
+
+# --------------------------------------------------------------------------- both controllers together
+def test_brake_with_lane_keeping_on_a_curve():
+    from twin.metrics import brake_metrics
+    from twin.scenarios.braking import BrakeScenario, run_brake
+
+    straight = brake_metrics(run_brake(BrakeScenario()))
+    for radius in (150.0, -150.0):
+        run = run_brake(BrakeScenario(lateral="keep", road="curved", radius_m=radius, pedestrian_in_path=True))
+        m = brake_metrics(run)
+        assert not m["collision"] and m["end_reason"] == "stopped"
+        assert m["final_gap_m"] == pytest.approx(straight["final_gap_m"], abs=0.3)
+        assert m["lateral"]["max_lateral_error_m"] < 0.2
+        # the pedestrian stands on the arc, well off the straight's line, on the side the road turns to
+        assert math.copysign(1.0, run.pedestrian_xy_m[1]) == math.copysign(1.0, radius)
+        assert abs(run.pedestrian_xy_m[1]) > 1.0
+
+
+def test_brake_without_lane_keeping_on_a_curve_is_refused():
+    from twin.scenarios.braking import BrakeScenario
+
+    with pytest.raises(ValueError, match="lateral='keep'"):
+        BrakeScenario(road="curved")
+    with pytest.raises(ValueError, match="camera lane keeping"):
+        BrakeScenario(lateral="keep", perception="camera")

@@ -28,7 +28,7 @@ from twin.sensors.range import NoisyRange, NoisyRangeParams, TruthRange
 from twin.sim import Twin, TwinConfig
 from twin.vehicle.actuation import S_BRAKE, S_BRAKE_REQ, S_THROTTLE
 from twin.vehicle.spec import LENGTH_M, WIDTH_M
-from twin.vehicle.step import (ST_BUMPER_X, ST_CHASSIS_X, ST_CHASSIS_Y, ST_MOUNT_X, ST_PITCH, ST_SPEED,
+from twin.vehicle.step import (ST_BUMPER_X, ST_CHASSIS_X, ST_CHASSIS_Y, ST_MOUNT_X, ST_MOUNT_Y, ST_PITCH, ST_SPEED,
                                ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR, ST_YAW)
 
 TRACE_COLUMNS = (
@@ -37,8 +37,14 @@ TRACE_COLUMNS = (
     "reference_speed_mps", "force_n", "brake_pedal", "brake_torque_cmd_nm", "brake_torque_nm",
     "throttle_pedal", "throttle_fraction", "pitch_rad",
     "wheel_speed_fl_rad_s", "wheel_speed_fr_rad_s", "wheel_speed_rl_rad_s", "wheel_speed_rr_rad_s",
+    "lane_offset_m", "steering_wheel_angle_rad",
 )
 """Columns of ``trace.csv`` (units in the names)."""
+
+CURVE_LEAD_IN_M = 60.0
+"""Straight road before the curve of a curved braking run, m (the car starts 50 m in, at x = 0)."""
+LATERAL_HOLD_SPEED_MPS = 1.0
+"""Below this speed the lane keeper holds its last steering angle (a stopping car cannot steer itself back), m/s."""
 
 STOPPED_SPEED_MPS = 0.02
 """Speed below which the car counts as stopped, m/s."""
@@ -70,9 +76,19 @@ class BrakeScenario(BaseModel):
     timestep_s: float = Field(0.002, gt=0.0, le=0.01, description="physics step, s")
     control_period_s: float = Field(0.02, gt=0.0, le=0.2, description="controller period, s (DBW 50 Hz)")
     trace_period_s: float = Field(0.01, gt=0.0, le=0.01, description="trace sample period, s (≥ 100 Hz)")
+    lateral: Literal["none", "keep"] = "none"
+    road: Literal["straight", "curved"] = "straight"
+    radius_m: float = Field(150.0, description="curve radius (road curved), m; |R| ≥ 20, > 0 turns left")
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "BrakeScenario":
+        if self.road == "curved" and self.lateral != "keep":
+            raise ValueError("road='curved' needs lateral='keep' (--lateral keep): nothing else steers the car")
+        if self.road == "curved" and not abs(self.radius_m) >= 20.0:
+            raise ValueError(f"radius_m={self.radius_m}: allowed |radius| ≥ 20 m (sign: left > 0, right < 0)")
+        if self.lateral == "keep" and self.perception == "camera":
+            raise ValueError("lateral='keep' works with perception 'truth' or 'noisy' (the camera's pedestrian "
+                             "gate assumes a straight road); camera lane keeping is `twin lane --perception camera`")
         if self.stop_distance_m >= self.pedestrian_distance_m:
             raise ValueError(f"stop_distance_m={self.stop_distance_m} must be less than "
                              f"pedestrian_distance_m={self.pedestrian_distance_m}")
@@ -89,7 +105,12 @@ class BrakeScenario(BaseModel):
 
 def scene_for(cfg: BrakeScenario) -> TwinConfig:
     """The twin configuration a braking run needs (one pedestrian, a road long enough)."""
-    road = RoadSpec(length_m=max(150.0, cfg.pedestrian_distance_m + 100.0), start_x_m=-50.0)
+    length = max(150.0, cfg.pedestrian_distance_m + 100.0)
+    if cfg.road == "curved":
+        road = RoadSpec(kind="curved", radius_m=cfg.radius_m, length_m=length, lead_in_m=CURVE_LEAD_IN_M,
+                        start_x_m=-50.0)
+    else:
+        road = RoadSpec(length_m=length, start_x_m=-50.0)
     if cfg.perception == "camera":
         from twin.scenarios.camera_loop import camera_pedestrian
         ped = camera_pedestrian(cfg.pedestrian_distance_m, 0.0, cfg.seed)
@@ -125,12 +146,14 @@ class BrakeRun:
         return self.trace[:, TRACE_COLUMNS.index(name)]
 
 
-def footprints_overlap(car_xy, car_yaw: float, ped_xy, ped_depth: float, ped_width: float) -> bool:
-    """Whether the car's footprint rectangle overlaps the pedestrian's (road-aligned) rectangle."""
+def footprints_overlap(car_xy, car_yaw: float, ped_xy, ped_depth: float, ped_width: float,
+                       ped_yaw: float = 0.0) -> bool:
+    """Whether the car's footprint rectangle overlaps the pedestrian's rectangle (depth along ``ped_yaw``)."""
     c, s = math.cos(car_yaw), math.sin(car_yaw)
     car_axes = ((c, s), (-s, c))
     car_half = (0.5 * LENGTH_M, 0.5 * WIDTH_M)
-    ped_axes = ((1.0, 0.0), (0.0, 1.0))
+    cp, sp = math.cos(ped_yaw), math.sin(ped_yaw)
+    ped_axes = ((cp, sp), (-sp, cp))
     ped_half = (0.5 * ped_depth, 0.5 * ped_width)
     d = (ped_xy[0] - car_xy[0], ped_xy[1] - car_xy[1])
     for ax in car_axes + ped_axes:
@@ -158,9 +181,19 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
         raise ValueError(f"twin timestep {twin.dt} differs from timestep_s={cfg.timestep_s}")
     twin.reset(speed_mps=cfg.speed_mps)
     mount0 = twin.mount_pos()
-    ped_x = float(mount0[0] + cfg.pedestrian_distance_m)
-    ped_y = 0.0 if cfg.pedestrian_in_path else float(mount0[1])
-    heading = math.pi if cfg.perception == "camera" else 0.0
+    road = twin.config.scene.road
+    curved = road.kind == "curved"
+    road_yaw = 0.0
+    if curved:
+        # distances run along the road: the pedestrian stands the given arc length ahead of the mount
+        s_mount0, lat_mount0 = road.to_road(float(mount0[0]), float(mount0[1]))
+        s_ped = s_mount0 + cfg.pedestrian_distance_m
+        px, py, road_yaw = road.point(s_ped, 0.0 if cfg.pedestrian_in_path else lat_mount0)
+        ped_x, ped_y, road_yaw = float(px), float(py), float(road_yaw)
+    else:
+        ped_x = float(mount0[0] + cfg.pedestrian_distance_m)
+        ped_y = 0.0 if cfg.pedestrian_in_path else float(mount0[1])
+    heading = road_yaw + (math.pi if cfg.perception == "camera" else 0.0)
     twin.pedestrians.set_motion(0, Motion(start=(ped_x, ped_y), heading_rad=heading))
     twin.pedestrians.update(0.0)
     _, ped_width, ped_depth = twin.pedestrians.target_dims(0)
@@ -168,6 +201,13 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
     ctl = LongitudinalPD(LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,
                                             wheel_radius_m=twin.wheel_radius_m, derivative=cfg.derivative,
                                             output="torque" if cfg.ideal else "pedal"))
+    lateral = None
+    if cfg.lateral == "keep":
+        from controllers.lateral import LateralConfig, LateralController, LateralMeasurement
+        lateral = LateralController(LateralConfig(vehicle=twin.bicycle_params(), control_period_s=cfg.control_period_s))
+    steer = 0.0
+    lane_off = math.nan
+    s_hint = road.to_road(float(mount0[0]), float(mount0[1]))[0] if curved else 0.0
     loop = None
     if cfg.perception == "camera":
         from twin.scenarios.camera_loop import CameraLoop
@@ -205,8 +245,16 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
     sensor_s = control_s = physics_s = 0.0
     while True:
         t = twin.time_s
-        gap = ped_x - state[ST_MOUNT_X]
         speed = state[ST_SPEED]
+        if curved:
+            s_hint, _ = road.to_road(state[ST_MOUNT_X], state[ST_MOUNT_Y], s_hint)
+            gap = s_ped - s_hint
+        else:
+            gap = ped_x - state[ST_MOUNT_X]
+        if lateral is not None:
+            s_c, lane_off = road.to_road(state[ST_CHASSIS_X], state[ST_CHASSIS_Y], s_hint)
+            lane_yaw = road.centre_pose(s_c)[2]
+            lane_k = road.curvature_1pm if (curved and s_c > road.lead_in_m) else 0.0
         if n % traces_per_control == 0:
             c0 = time.perf_counter()
             meas = sensor.poll(t, gap)
@@ -221,24 +269,32 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
                 if onset is None:
                     onset = t
             throttle = driver.update(speed, cfg.control_period_s) if driver.active else out.command.throttle
-            cmd = DbwCommand(brake=out.command.brake, throttle=throttle)
+            if lateral is not None and speed >= LATERAL_HOLD_SPEED_MPS:
+                dh = (state[ST_YAW] - float(lane_yaw) + math.pi) % (2.0 * math.pi) - math.pi
+                steer = lateral.update(LateralMeasurement(lane_off, dh, lane_k, t), speed, twin.yaw_rate_rad_s,
+                                       time_s=t).steering_wheel_angle_rad
+            cmd = DbwCommand(brake=out.command.brake, throttle=throttle, steering_wheel_angle_rad=steer)
             twin.command(cmd)
             if on_command is not None:
                 on_command(t, cmd)
             pedal = cmd.brake.value if cmd.brake.cmd_type == CmdType.PEDAL else 0.0
             throttle_pedal = cmd.throttle.value if cmd.throttle.cmd_type == CmdType.PEDAL else 0.0
-        bumper_gap = ped_x - half_depth - state[ST_BUMPER_X]
+        if curved:
+            bumper = twin.bumper_pos()
+            bumper_gap = s_ped - half_depth - road.to_road(float(bumper[0]), float(bumper[1]), s_hint)[0]
+        else:
+            bumper_gap = ped_x - half_depth - state[ST_BUMPER_X]
         act_state = act.state
         rows[n] = (t, state[ST_MOUNT_X] - x_mount0, speed, math.nan, gap, measured, stamp, bumper_gap,
                    out.reference_speed_mps, out.force_n, pedal, act_state[S_BRAKE_REQ], act_state[S_BRAKE],
                    throttle_pedal, act_state[S_THROTTLE], state[ST_PITCH], state[ST_WHEEL_FL],
-                   state[ST_WHEEL_FR], state[ST_WHEEL_RL], state[ST_WHEEL_RR])
+                   state[ST_WHEEL_FR], state[ST_WHEEL_RL], state[ST_WHEEL_RR], lane_off, steer)
         n += 1
         if bumper_gap < 1.0:
             yaw = state[ST_YAW]
             off = twin.body_centre_offset_m
             centre = (state[ST_CHASSIS_X] + off * math.cos(yaw), state[ST_CHASSIS_Y] + off * math.sin(yaw))
-            if footprints_overlap(centre, yaw, (ped_x, ped_y), ped_depth, ped_width):
+            if footprints_overlap(centre, yaw, (ped_x, ped_y), ped_depth, ped_width, road_yaw):
                 collision, impact, contact_t, end_reason = True, abs(speed), t, "collision"
                 break
         if stop_t is None and t > 0.0 and abs(speed) < STOPPED_SPEED_MPS:
