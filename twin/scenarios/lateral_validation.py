@@ -100,6 +100,11 @@ def analyse(config: LateralConfig, twin: Twin | None = None) -> dict:
     for name, kw in MODEL_CASES.items():
         out["cases"][name] = pole_sweep(config, **kw)
         out["step_response"][name] = [linear_step_metrics(config, v, **kw) for v in (10.0, 15.0, 20.0)]
+    # the paper's bare structure (no feedforward, fixed gains, no sideslip term) with the camera's lags
+    from dataclasses import replace
+    bare = replace(config, feedforward=False, schedule=False, sideslip_compensation=False)
+    out["bare_nested_pd_camera"] = {k: v for k, v in pole_sweep(bare, **MODEL_CASES["camera"]).items()
+                                    if k != "per_speed"}
     if twin is not None:
         out["yaw_rate_gain"] = [twin_yaw_rate_gain(twin, v) for v in GAIN_CHECK_SPEEDS_MPS]
     return out
@@ -138,6 +143,10 @@ def stable_summary(results: dict) -> str:
         lines.append(f"{name}: stable {'everywhere' if case['all_stable'] else 'only'} in "
                      f"{rng[0]:.1f}–{rng[1]:.1f} m/s" if rng else f"{name}: unstable at every speed")
         lines[-1] += f", min damping {case['min_damping']:.3f}"
+    bare = results.get("bare_nested_pd_camera")
+    if bare:
+        lines.append(f"without feedforward/scheduling (camera lags): {'stable' if bare['all_stable'] else 'NOT stable'}"
+                     f" over 5–30 m/s, min damping {bare['min_damping']:.3f}")
     for g in results.get("yaw_rate_gain", []):
         lines.append(f"yaw-rate gain at {g['speed_mps']:.0f} m/s: twin {g['twin_gain_1ps']:.3f}, linear "
                      f"{g['linear_gain_1ps']:.3f} 1/s ({100 * g['relative_difference']:+.1f} %)")
