@@ -1,0 +1,100 @@
+"""``twin bench can``: period and jitter of the 50 Hz command loop, against a raw baseline in the same run.
+
+Two loops on the same :class:`~twin.hil.scheduler.Ticker` (absolute deadlines on ``time.perf_counter``,
+sleep until 1 ms before, then spin), one after the other for ``duration_s`` each:
+
+* ``baseline`` — the scheduler alone (nothing sent);
+* ``can`` — each tick the bridge encodes and sends BrakeCmd, ThrottleCmd and SteeringCmd (cantools +
+  python-can) on the bus, and a receiver on the same channel drains them (``virtual`` by default).
+
+The period of a tick is the time between the moments two consecutive ticks start sending; its deviation is
+``period − 20 ms``. Reported per loop: mean and std of the period, 99th percentile and maximum of
+``|deviation|``, the send time per tick; ``p99_ratio`` = can p99 / baseline p99.
+"""
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import numpy as np
+
+from controllers.dbw import CmdType, DbwCommand, PedalCommand
+
+CAN_TARGETS = {"mean_period_ms": 20.0, "mean_period_tolerance_ms": 0.1, "p99_deviation_ms": 2.0}
+"""Targets: mean 20 ms (± 0.1 ms), 99th percentile |deviation| ≤ 2 ms."""
+
+
+def _stats(stamps: np.ndarray, period_s: float) -> dict:
+    periods = np.diff(stamps)
+    dev = np.abs(periods - period_s)
+    return {"ticks": int(len(stamps)), "mean_period_ms": float(1e3 * periods.mean()),
+            "std_period_ms": float(1e3 * periods.std()), "p99_deviation_ms": float(1e3 * np.percentile(dev, 99)),
+            "max_deviation_ms": float(1e3 * dev.max()), "p50_deviation_ms": float(1e3 * np.median(dev))}
+
+
+def bench_can(duration_s: float = 10.0, period_s: float = 0.02, interface: str = "virtual",
+              channel: str = "twin-bench-can", bitrate: int = 500_000) -> dict:
+    """Measure both loops for ``duration_s`` each; returns the JSON-ready result (see the module doc)."""
+    import can
+
+    from twin.hil.bridge import BridgeConfig, DbwBridge
+    from twin.hil.bus import BusConfig, open_bus
+    from twin.hil.scheduler import Ticker
+    if not (0.1 <= duration_s <= 600.0):
+        raise ValueError(f"duration_s={duration_s!r}: allowed range [0.1, 600] s")
+    n = int(round(duration_s / period_s)) + 1
+    ticker = Ticker(period_s)
+
+    ticker.start()
+    base = np.empty(n)
+    for i in range(n):
+        base[i] = ticker.wait()
+    base_overruns = ticker.overruns
+
+    cfg = BusConfig(interface, channel, bitrate)
+    tx = open_bus(cfg)
+    rx = open_bus(cfg) if interface == "virtual" else None
+    bridge = DbwBridge(tx, BridgeConfig(period_s=period_s, deadline_s=max(0.1, period_s)))
+    cmd = DbwCommand(brake=PedalCommand(CmdType.PEDAL, 0.2), throttle=PedalCommand(CmdType.PEDAL, 0.15),
+                     steering_wheel_angle_rad=0.1)
+    stamps = np.empty(n)
+    send_s = np.empty(n)
+    received = 0
+    try:
+        t0 = ticker.start()
+        for i in range(n):
+            stamps[i] = ticker.wait()
+            now = stamps[i] - t0
+            bridge.submit(cmd, now)
+            bridge.tick(now)
+            send_s[i] = time.perf_counter() - stamps[i]
+            if rx is not None:
+                while rx.recv(timeout=0.0) is not None:
+                    received += 1
+    finally:
+        tx.shutdown()
+        if rx is not None:
+            rx.shutdown()
+    can_overruns = ticker.overruns
+    b = _stats(base, period_s)
+    c = _stats(stamps, period_s)
+    c["send_ms_mean"] = float(1e3 * send_s.mean())
+    c["send_ms_p99"] = float(1e3 * np.percentile(send_s, 99))
+    c["frames_sent"] = bridge.counters.sent
+    c["frames_received"] = received
+    c["overruns"] = can_overruns
+    b["overruns"] = base_overruns
+    meets = (abs(c["mean_period_ms"] - CAN_TARGETS["mean_period_ms"]) <= CAN_TARGETS["mean_period_tolerance_ms"]
+             and c["p99_deviation_ms"] <= CAN_TARGETS["p99_deviation_ms"])
+    return {
+        "duration_s": duration_s, "period_s": period_s, "interface": interface, "channel": channel,
+        "mean_period_ms": c["mean_period_ms"], "std_period_ms": c["std_period_ms"],
+        "p99_deviation_ms": c["p99_deviation_ms"], "max_deviation_ms": c["max_deviation_ms"],
+        "can": c, "baseline": b,
+        "p99_ratio": c["p99_deviation_ms"] / b["p99_deviation_ms"] if b["p99_deviation_ms"] > 0 else None,
+        "targets": CAN_TARGETS, "meets_targets": bool(meets),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "python_can": can.__version__,
+                    "processor": platform.processor() or platform.machine(),
+                    "load_avg_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None},
+    }

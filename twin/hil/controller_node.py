@@ -1,0 +1,88 @@
+"""The braking test as it runs on the car's computer: the paper's controller fed by the DBW reports.
+
+:class:`BrakeTestController` is the controller half of :func:`twin.scenarios.braking.run_brake` without the
+twin: the driver model holds the test speed with the throttle until the nested PD controller brakes
+(:class:`~controllers.longitudinal.LongitudinalPD`), and the speed comes from the reports. The pedestrian
+range comes from a range source: :class:`OdometryRange` (the known start distance minus the distance
+travelled, integrated from the reported speed) in the bridge + ECU closed loop, the camera pipeline in
+vehicle mode.
+"""
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+from controllers.dbw import DbwCommand
+from controllers.longitudinal import LongitudinalConfig, LongitudinalOutput, LongitudinalPD, RangeMeasurement
+from twin.driver import SpeedHoldDriver
+
+GRAVITY_MPS2 = 9.81
+
+
+class OdometryRange:
+    """Pedestrian range = start distance − ∫ speed dt (trapezoidal, from the reported speed).
+
+    Parameters
+    ----------
+    start_distance_m : float
+        Distance from the sensor mount to the pedestrian when the run starts, m.
+    """
+
+    def __init__(self, start_distance_m: float) -> None:
+        if not (math.isfinite(start_distance_m) and start_distance_m > 0.0):
+            raise ValueError(f"start_distance_m={start_distance_m!r}: must be finite and > 0 m")
+        self.start_distance_m = float(start_distance_m)
+        self.travelled_m = 0.0
+        self._last: Optional[tuple[float, float]] = None
+
+    def update(self, time_s: float, speed_mps: float) -> Optional[RangeMeasurement]:
+        """Integrate up to ``time_s`` and return the range then (None while the speed is unknown)."""
+        if not math.isfinite(speed_mps):
+            return None
+        if self._last is not None:
+            t0, v0 = self._last
+            self.travelled_m += 0.5 * (v0 + speed_mps) * (time_s - t0)
+        self._last = (time_s, speed_mps)
+        return RangeMeasurement(self.start_distance_m - self.travelled_m, time_s)
+
+
+def speed_hold_feedforward(speed_mps: float, mass_kg: float, wheel_radius_m: float, drag_coeff_n_s2_m2: float,
+                           rolling_resistance: float, max_wheel_torque_nm: float, ideal: bool = False) -> float:
+    """Throttle fraction that balances drag and rolling resistance at ``speed_mps`` (as ``run_brake``)."""
+    resist_n = 0.0 if ideal else drag_coeff_n_s2_m2 * speed_mps ** 2 + rolling_resistance * mass_kg * GRAVITY_MPS2
+    return resist_n * wheel_radius_m / max_wheel_torque_nm
+
+
+class BrakeTestController:
+    """Speed-holding driver, then the nested PD brake controller; one :meth:`update` per 50 Hz tick.
+
+    Parameters
+    ----------
+    cfg : BrakeScenario
+        Test speed, gains, stop distance, derivative source, output type (``ideal`` → TORQUE).
+    wheel_radius_m : float
+        Wheel radius turning force into brake torque, m.
+    feedforward_fraction : float
+        Initial throttle of the speed-holding driver (:func:`speed_hold_feedforward`).
+    """
+
+    def __init__(self, cfg, wheel_radius_m: float, feedforward_fraction: float = 0.0) -> None:
+        self.cfg = cfg
+        self.ctl = LongitudinalPD(LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,
+                                                     wheel_radius_m=wheel_radius_m, derivative=cfg.derivative,
+                                                     output="torque" if cfg.ideal else "pedal"))
+        self.driver = SpeedHoldDriver(cfg.speed_mps, feedforward_fraction=feedforward_fraction)
+        self.onset_s: Optional[float] = None
+        self.last: Optional[LongitudinalOutput] = None
+
+    def update(self, time_s: float, speed_mps: float, measurement: Optional[RangeMeasurement]) -> DbwCommand:
+        """This tick's command from the reported speed (m/s) and the latest range."""
+        out = self.ctl.update(measurement, speed_mps, time_s)
+        self.last = out
+        if out.braking:
+            self.driver.release()
+            if self.onset_s is None:
+                self.onset_s = time_s
+        throttle = (self.driver.update(speed_mps, self.cfg.control_period_s) if self.driver.active
+                    else out.command.throttle)
+        return DbwCommand(brake=out.command.brake, throttle=throttle)

@@ -1,0 +1,63 @@
+"""``twin hil --mode vehicle`` glue: frames, pipeline, controller and bridge; outputs written atomically."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from twin.artifacts import atomic_output_dir, write_csv, write_json
+from twin.hil.controller_node import BrakeTestController
+from twin.hil.logs import FrameLog
+from twin.hil.vehicle_mode import FrameSource, VehicleConfig, VehicleLoop, camera_from_rig, run_vehicle_realtime
+
+PERCEPTION_COLUMNS = ("stamp_s", "detections", "tracks", "range_m", "detector_ms", "box3d_ms", "ranging_ms",
+                      "tracker_ms")
+"""Columns of ``perception.csv`` (one row per processed frame)."""
+
+NOMINAL_WHEEL_RADIUS_M = 0.33
+"""Wheel radius used by the controller on the car, m (Dataspeed URDF)."""
+
+
+def build_vehicle_loop(cfg, bridge, frames: FrameSource, rig_kwargs: dict, perception_deadline_s: float,
+                       tracker: bool = True, models=None, synchronous: bool = False) -> VehicleLoop:
+    """The loop of vehicle mode: camera model from the rig and the frames' size, the shipped models."""
+    from twin.scene.compose import CameraRig
+    from twin.sensors.perception import make_box3d, make_detector, make_pipeline
+    rig = CameraRig(**rig_kwargs, width_px=frames.width_px, height_px=frames.height_px)
+    camera = camera_from_rig(rig, frames.width_px, frames.height_px)
+    detector, box3d = models if models is not None else (make_detector(frame_hw=(frames.height_px, frames.width_px)),
+                                                         make_box3d())
+    pipeline = make_pipeline(camera, detector=detector, box3d=box3d, tracker=tracker)
+    node = BrakeTestController(cfg, NOMINAL_WHEEL_RADIUS_M, 0.0)
+    return VehicleLoop(bridge, frames, pipeline, node, VehicleConfig(perception_deadline_s=perception_deadline_s),
+                       synchronous=synchronous)
+
+
+def write_vehicle_outputs(tmp: Path, loop: VehicleLoop, bridge) -> dict:
+    """``perception.csv`` and ``hil.json`` of a vehicle run; returns the summary."""
+    rows = np.array([[float(r.get(c, np.nan)) for c in PERCEPTION_COLUMNS] for r in loop.rows],
+                    dtype=float).reshape(-1, len(PERCEPTION_COLUMNS))
+    write_csv(tmp / "perception.csv", PERCEPTION_COLUMNS, rows)
+    summary = {"mode": "vehicle", "frames": len(loop.rows), "brake_onset_time_s": loop.node.onset_s,
+               "perception_error": loop.error, "hil": bridge.summary()}
+    write_json(tmp / "hil.json", summary)
+    return summary
+
+
+def run_vehicle_cli(cfg, bridge, out: Path, log_path: Optional[Path], bus_cfg, video, camera_device,
+                    duration_s: float, rig_kwargs: dict, perception_deadline_s: float, tracker: bool = True) -> dict:
+    """The CLI's vehicle mode in real time; returns the summary written to ``OUT/hil.json``."""
+    frames = FrameSource(video, camera_device)
+    try:
+        loop = build_vehicle_loop(cfg, bridge, frames, rig_kwargs, perception_deadline_s, tracker)
+        with atomic_output_dir(Path(out)) as tmp:
+            log = FrameLog(Path(log_path) if log_path is not None else tmp / "frames.log", bus_cfg.channel)
+            bridge.log = log
+            try:
+                run_vehicle_realtime(loop, duration_s)
+            finally:
+                log.close()
+            return write_vehicle_outputs(tmp, loop, bridge)
+    finally:
+        frames.close()
