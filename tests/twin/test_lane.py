@@ -177,3 +177,21 @@ def test_brake_without_lane_keeping_on_a_curve_is_refused():
         BrakeScenario(road="curved")
     with pytest.raises(ValueError, match="camera lane keeping"):
         BrakeScenario(lateral="keep", perception="camera")
+
+
+@pytest.mark.slow
+def test_camera_lane_keeping_short_run(tmp_path):
+    from twin.scenarios.lane_outputs import run_and_write_lane
+
+    cfg = LaneScenario(maneuver="keep", road="curved", radius_m=150.0, perception="camera", duration_s=12.0,
+                       initial_offset_m=0.2, seed=1)
+    m = run_and_write_lane(cfg, tmp_path / "cam", plots=False, video=True)
+    assert m["rms_lateral_error_m"] <= 0.2 and m["lane_departures"] == 0
+    p = m["perception"]
+    assert p["frames"] == pytest.approx(12.0 * 15.0, abs=2)
+    assert p["detection_rate"] > 0.9
+    assert p["filtered_offset_rmse_m"] < 0.1
+    assert (tmp_path / "cam" / "video.mp4").stat().st_size > 10_000
+    assert (tmp_path / "cam" / "timing.json").exists()
+    saved = json.loads((tmp_path / "cam" / "metrics.json").read_text())
+    assert not any(k.endswith("_ms") for k in saved["perception"])

@@ -220,6 +220,7 @@ def run_lane(cfg: LaneScenario, twin: Optional[Twin] = None, video_path=None) ->
     n_max = int(round(cfg.run_duration_s / cfg.trace_period_s)) + 1
     rows = np.full((n_max, len(TRACE_COLUMNS)), np.nan)
     last: Optional[LateralMeasurement] = None
+    last_est = None
     out = None
     camera_rows = []
     for n in range(n_max):
@@ -235,9 +236,11 @@ def run_lane(cfg: LaneScenario, twin: Optional[Twin] = None, video_path=None) ->
                 last = LateralMeasurement(path_off, path_dh, path_k, t)
             else:
                 est = camera.poll(t, speed, r)
-                if est is not None and est.valid:
-                    last = LateralMeasurement(est.offset_m, est.heading_rad, est.curvature_1pm, est.stamp_s)
+                if est is not None and est is not last_est:
+                    last_est = est
                     camera_rows.append(est)
+                    if est.valid:
+                        last = LateralMeasurement(est.offset_m, est.heading_rad, est.curvature_1pm, est.stamp_s)
             if last is not None:
                 out = ctl.update(last, speed, r, target, time_s=t)
                 steer = out.steering_wheel_angle_rad
@@ -293,9 +296,10 @@ class _Video:
         if t + 1e-9 < self.next_t:
             return
         self.next_t += 1.0 / self.FPS
-        rgb = self.cam.render_rgb()
-        if self.lane_camera is not None and hasattr(self.lane_camera, "annotate"):
-            rgb = self.lane_camera.annotate(rgb)
+        if self.lane_camera is not None and self.lane_camera.last_frame is not None:
+            rgb = self.lane_camera.annotate()           # the lane camera's latest frame with its fit
+        else:
+            rgb = self.cam.render_rgb()
         bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
         cv2.putText(bgr, f"t {t:5.1f} s  lateral error {error_m:+.2f} m", (10, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.55,
                     (255, 255, 255), 1, cv2.LINE_AA)
@@ -403,6 +407,8 @@ def lane_metrics(run: LaneRun) -> dict:
     if cfg.maneuver == "keep":
         m["targets"] = {"rms_lateral_error_m": 0.2, "lane_departures": 0}
         m["pass"] = bool(m["rms_lateral_error_m"] <= 0.2 and m["lane_departures"] == 0)
-    if run.camera_rows:
-        m["lane_estimates"] = len(run.camera_rows)
+    if run.camera is not None:
+        block = run.camera.summary()
+        block["estimates_delivered"] = len(run.camera_rows)
+        m["perception"] = {k: v for k, v in block.items() if not k.endswith("_ms")}
     return m

@@ -71,12 +71,18 @@ def write_lane_plots(run: LaneRun, out_dir: Path) -> list[Path]:
 def run_and_write_lane(cfg: LaneScenario, out: Path, plots: bool = True, video: bool = True) -> dict:
     """Run ``cfg`` and write ``metrics.json``, ``trace.csv``, ``lateral.png``/``path.png`` and ``video.mp4``.
 
-    Camera runs also write ``lane_estimates.csv`` (one row per delivered lane estimate).
+    Camera runs also write ``lane_estimates.csv`` (one row per delivered lane estimate) and ``timing.json``
+    (wall-clock stage times, kept out of ``metrics.json`` so that the metrics depend on the seed only,
+    apart from ``wall_time_s`` and ``real_time_factor``).
     """
     with atomic_output_dir(Path(out)) as tmp:
         run = run_lane(cfg, video_path=tmp / "video.mp4" if video else None)
         metrics = lane_metrics(run)
         write_csv(tmp / "trace.csv", TRACE_COLUMNS, run.trace)
+        if run.camera is not None:
+            stages = {k: v for k, v in run.camera.summary().items() if k.endswith("_ms")}
+            write_json(tmp / "timing.json", {"median_stage_ms": stages, "wall_time_s": metrics["wall_time_s"],
+                                             "real_time_factor": metrics["real_time_factor"]})
         if run.camera_rows:
             cols = ("stamp_s", "offset_m", "heading_rad", "curvature_1pm")
             write_csv(tmp / "lane_estimates.csv", cols,
