@@ -71,6 +71,8 @@ class LaneDetectorConfig:
     side_offset_m, side_width_m : float
         The ridge filter compares each pixel with the mean of bands ``side_offset_m`` to
         ``side_offset_m + side_width_m`` to its left and right, m.
+    pre_blur_px : float
+        Std of a Gaussian blur of the grey image before the mapping, px (0: none).
     ridge_scales : tuple[float, ...]
         The ridge filter runs with the side bands scaled by each of these factors (far markings are
         blurred wider than they are painted); the strongest relative response counts.
@@ -115,6 +117,7 @@ class LaneDetectorConfig:
     bev_dy_m: float = 0.04
     side_offset_m: float = 0.2
     side_width_m: float = 0.3
+    pre_blur_px: float = 1.0
     ridge_scales: tuple[float, ...] = (1.0, 2.0, 4.0)
     min_contrast_dn: float = 4.0
     min_contrast_ratio: float = 0.12
@@ -126,7 +129,7 @@ class LaneDetectorConfig:
     point_std_m: float = 0.02
     point_std_range_m: float = 6.0
     min_points: int = 8
-    min_span_m: float = 4.0
+    min_span_m: float = 2.5
     max_residual_m: float = 0.08
     width_prior_std_m: float = 0.15
     huber_k: float = 1.5
@@ -135,7 +138,7 @@ class LaneDetectorConfig:
     def __post_init__(self) -> None:
         _check("lane detector", self, {
             "x_min_m": (0.5, 50.0), "x_max_m": (2.0, 100.0), "y_half_range_m": (2.0, 20.0),
-            "bev_dx_m": (0.02, 2.0), "bev_dy_m": (0.005, 0.2), "side_offset_m": (0.05, 1.0),
+            "bev_dx_m": (0.02, 2.0), "pre_blur_px": (0.0, 10.0), "bev_dy_m": (0.005, 0.2), "side_offset_m": (0.05, 1.0),
             "side_width_m": (0.02, 1.0), "min_contrast_dn": (0.0, 255.0), "min_contrast_ratio": (0.0, 10.0),
             "nominal_lane_width_m": (2.0, 6.0), "chunk_m": (0.2, 20.0), "seed_margin_m": (0.1, 3.0),
             "min_margin_m": (0.02, 3.0), "point_std_m": (0.001, 1.0), "point_std_range_m": (1.0, 1000.0), "min_points": (3, 10_000),
@@ -365,6 +368,8 @@ class LaneDetector:
             raise ValueError(f"frame shape {rgb.shape}: must be ({self.camera.height_px}, "
                              f"{self.camera.width_px}, 3) like the camera")
         grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+        if self.config.pre_blur_px > 0:  # the near grid undersamples the image: average the pixel noise first
+            grey = cv2.GaussianBlur(grey, (0, 0), self.config.pre_blur_px)
         mx, my, inside = self._bev_maps(pitch_rad)
         bev = cv2.remap(grey, mx, my, cv2.INTER_LINEAR, borderValue=0).astype(np.float32)
         return bev, inside
@@ -489,7 +494,7 @@ class LaneDetector:
                 theta, cov = self._joint_fit(pts, mean, std)
         return pts, theta
 
-    def _final_fit(self, pts: list[np.ndarray], use: tuple[bool, bool], width_m: float
+    def _final_fit(self, pts: list[np.ndarray], use: tuple[bool, bool], width_m: float, c2_prior: float
                    ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
         """Huber-IRLS fit of ``[c0L, c0R, c1, c2]`` to the points of the boundaries in ``use``, with a soft
         prior on the width (``width_m``) and the curvature; returns the solution, its covariance and each
@@ -509,7 +514,7 @@ class LaneDetector:
         prior_rows = np.array([[1.0 / c.width_prior_std_m, -1.0 / c.width_prior_std_m, 0.0, 0.0],
                                [0.0, 0.0, 1.0 / 0.5, 0.0],
                                [0.0, 0.0, 0.0, 1.0 / c.curvature_prior_std_1pm2]])
-        prior_vals = np.array([width_m / c.width_prior_std_m, 0.0, 0.0])
+        prior_vals = np.array([width_m / c.width_prior_std_m, 0.0, c2_prior / c.curvature_prior_std_1pm2])
         w = 1.0 / sig ** 2
         for _ in range(6):
             theta, cov = _wls(a, y, w, prior_rows, prior_vals)
@@ -560,7 +565,8 @@ class LaneDetector:
         resp, mark = self.ridge_response(bev, valid)
         found, _ = self._search(bev, resp, mark, prior)
         pts = [np.array(p, dtype=float).reshape(-1, 2) for p in found]
-        _, _, from_prior = self._prior_model(prior)
+        prior_mean, _, from_prior = self._prior_model(prior)
+        c2_prior = float(prior_mean[3])
         lw = getattr(prior, "lane_width_m", None) if from_prior else None
         width_prior = float(lw) if lw is not None and math.isfinite(lw) and \
             c.lane_width_range_m[0] <= lw <= c.lane_width_range_m[1] else c.nominal_lane_width_m
@@ -569,7 +575,7 @@ class LaneDetector:
         theta = cov = None
         quality = [(len(p), float(np.ptp(p[:, 0])) if len(p) else 0.0, math.nan) for p in pts]
         while any(use):
-            theta, cov, res = self._final_fit(pts, tuple(use), width_prior)
+            theta, cov, res = self._final_fit(pts, tuple(use), width_prior, c2_prior)
             quality = [self._boundary_quality(p, r) for p, r in zip(pts, res)]
             bad = [b for b in (0, 1) if use[b] and not (quality[b][0] >= c.min_points and quality[b][1] >= c.min_span_m
                                                         and quality[b][2] <= c.max_residual_m)]

@@ -175,12 +175,12 @@ class LaneCamera:
         return self._latest
 
     # ------------------------------------------------------------------ overlays, summary
-    def annotate(self, frame: np.ndarray | None = None, observation: LaneObservation | None = None) -> np.ndarray:
-        """RGB copy of ``frame`` (default :attr:`last_frame`) with the fitted boundaries (green: fitted from
-        their own markings, yellow: shifted from the other), the lane centre (cyan), the marking points
-        (red) and the raw and filtered values written on it."""
-        return draw_lanes(frame if frame is not None else self.last_frame, self.detector,
-                          observation if observation is not None else self.last_observation, self.last_estimate)
+    def annotate(self, frame: np.ndarray | None = None, lines: tuple[str, ...] = ()) -> np.ndarray:
+        """RGB copy of ``frame`` (default :attr:`last_frame`) with the latest frame's fitted boundaries
+        (green: fitted from their own markings, yellow: shifted from the other), the lane centre (cyan),
+        the marking points (red), the raw and filtered values and extra text ``lines`` written on it."""
+        return draw_lanes(frame if frame is not None else self.last_frame, self.detector, self.last_observation,
+                          self.last_estimate, lines)
 
     def summary(self) -> dict:
         """Frame count, detection rate, raw and filtered RMS errors against the truth, median timings."""
