@@ -4,7 +4,8 @@ the DBW bus (so a logger, a second computer or the car's own bus sees exactly th
 The twin stays the plant (the bus's reports are read, logged and summarised but not fed back). In real time
 (the CLI's default) each command is sent at its simulated time on the wall clock, 50 Hz, with a
 :class:`~twin.hil.bridge.Watchdog` guarding the loop; ``realtime=False`` runs as fast as the twin goes
-(tests, offline log generation).
+(tests, offline log generation). Frame time stamps in the log: seconds since the first command on the wall
+clock in real time, the simulated time otherwise.
 """
 from __future__ import annotations
 
@@ -48,12 +49,13 @@ class MirrorHook:
             while self.ticker.next_deadline_s < self.t0_wall + time_s - 1e-6:
                 self.ticker.k += 1
             self.ticker.wait()
+        now = self.clock() if self.realtime else time_s   # real time: frames stamped with their wall-clock time
         b = self.bridge
-        b.poll(time_s)
-        b.submit(cmd, time_s)
-        b.tick(time_s)
+        b.poll(now)
+        b.submit(cmd, now)
+        b.tick(now)
         self.applied.append((time_s, cmd))
-        self.last_time_s = time_s
+        self.last_time_s = now
 
 
 def run_mirror(cfg, bridge: DbwBridge, out: Path, realtime: bool = True, twin=None, models=None,
