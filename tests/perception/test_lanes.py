@@ -178,3 +178,16 @@ def test_detect_is_fast(detector):
     for _ in range(5):
         detector.detect(frame)
     assert (time.perf_counter() - t0) / 5 < 0.05  # ms-scale on a laptop core; 50 ms is generous
+
+
+def test_lane_modules_are_pure():
+    import ast
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[2] / "perception"
+    for name in ("lanes.py", "lane_filter.py"):
+        tree = ast.parse((root / name).read_text())
+        for node in ast.walk(tree):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            for mod in names:
+                assert not mod.startswith(("twin", "mujoco", "dm_control")), f"{name} imports {mod}"
