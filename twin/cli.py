@@ -26,6 +26,22 @@ def _usage_from_validation(err: ValidationError) -> click.UsageError:
     return click.UsageError("; ".join(msgs))
 
 
+def brake_scenario_from_options(o: dict):
+    """The :class:`~twin.scenarios.braking.BrakeScenario` of ``twin brake``'s options (by parameter name);
+    shared with ``twin hil --mode mirror``. Invalid values raise a UsageError naming the option."""
+    from twin.scenarios.braking import BrakeScenario
+    try:
+        return BrakeScenario(
+            speed_mps=o["speed"], pedestrian_distance_m=o["pedestrian_distance"], stop_distance_m=o["stop_distance"],
+            perception=o["perception"], seed=o["seed"], kp=o["kp"], kd=o["kd"], k=o["k_gain"],
+            pedestrian_in_path=o["pedestrian_in_path"], ideal=o["ideal"], surface=o["surface"],
+            derivative=o["derivative"], max_time_s=o["max_time"], camera_hz=o["camera_hz"], latency=o["latency"],
+            fixed_latency_s=o["fixed_latency"], tracker=not o["no_tracker"], lateral=o["lateral"], road=o["road"],
+            radius_m=o["radius"])
+    except ValidationError as err:
+        raise _usage_from_validation(err) from None
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 110})
 @click.version_option(package_name="mkz-twin")
 def main() -> None:
@@ -92,16 +108,11 @@ def brake_cmd(speed, pedestrian_distance, stop_distance, perception, seed, kp, k
         raise click.BadParameter(
             f"{stop_distance:g} m must be less than --pedestrian-distance ({pedestrian_distance:g} m); "
             f"allowed range 0 ≤ x < {pedestrian_distance:g} m", param_hint="'--stop-distance'")
-    from twin.scenarios.braking import BrakeScenario
-    try:
-        cfg = BrakeScenario(speed_mps=speed, pedestrian_distance_m=pedestrian_distance, stop_distance_m=stop_distance,
-                            perception=perception, seed=seed, kp=kp, kd=kd, k=k_gain,
-                            pedestrian_in_path=pedestrian_in_path, ideal=ideal, surface=surface,
-                            derivative=derivative, max_time_s=max_time, camera_hz=camera_hz, latency=latency,
-                            lateral=lateral, road=road, radius_m=radius,
-                            fixed_latency_s=fixed_latency, tracker=not no_tracker)
-    except ValidationError as err:
-        raise _usage_from_validation(err) from None
+    cfg = brake_scenario_from_options(dict(
+        speed=speed, pedestrian_distance=pedestrian_distance, stop_distance=stop_distance, perception=perception,
+        seed=seed, kp=kp, kd=kd, k_gain=k_gain, pedestrian_in_path=pedestrian_in_path, ideal=ideal, surface=surface,
+        derivative=derivative, max_time=max_time, camera_hz=camera_hz, latency=latency, fixed_latency=fixed_latency,
+        no_tracker=no_tracker, lateral=lateral, road=road, radius=radius))
     if perception != "camera" and (no_tracker or no_video or latency != "fixed"):
         raise click.UsageError("--no-tracker, --no-video and --latency apply to --perception camera only")
     from twin.scenarios.outputs import run_and_write

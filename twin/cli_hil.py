@@ -58,7 +58,7 @@ def _check_log(log_path):
 
 def register(main: click.Group, bench_group: click.Group) -> None:
     """Add these commands to the ``twin`` group and its ``bench`` subgroup."""
-    from twin.cli import _usage_from_validation
+    from twin.cli import brake_scenario_from_options
     brake_params = [p for p in main.commands["brake"].params if p.name not in ("out",)]
 
     @click.pass_context
@@ -83,21 +83,9 @@ def register(main: click.Group, bench_group: click.Group) -> None:
         log_path = _check_log(log_path)
         out = out or Path("runs/hil_mirror" if mode == "mirror" else "runs/hil_vehicle")
         bus_cfg, bus = _open(can_interface, can_channel, bitrate, dry_run)
-        from pydantic import ValidationError
-
         from twin.hil.bridge import BridgeConfig, DbwBridge
-        from twin.scenarios.braking import BrakeScenario
         try:
-            try:
-                cfg = BrakeScenario(
-                    speed_mps=brake["speed"], pedestrian_distance_m=brake["pedestrian_distance"],
-                    stop_distance_m=brake["stop_distance"], perception=brake["perception"], seed=brake["seed"],
-                    kp=brake["kp"], kd=brake["kd"], k=brake["k_gain"], pedestrian_in_path=brake["pedestrian_in_path"],
-                    ideal=brake["ideal"], surface=brake["surface"], derivative=brake["derivative"],
-                    max_time_s=brake["max_time"], camera_hz=brake["camera_hz"], latency=brake["latency"],
-                    fixed_latency_s=brake["fixed_latency"], tracker=not brake["no_tracker"])
-            except ValidationError as err:
-                raise _usage_from_validation(err) from None
+            cfg = brake_scenario_from_options(brake)
             bridge = DbwBridge(bus, BridgeConfig(deadline_s=deadline), dry_run=dry_run, printer=click.echo)
             if mode == "mirror":
                 _mirror(cfg, bridge, out, realtime, log_path, bus_cfg, brake)

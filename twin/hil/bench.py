@@ -8,7 +8,8 @@ sleep until 1 ms before, then spin), one after the other for ``duration_s`` each
   python-can) on the bus, and a receiver on the same channel drains them (``virtual`` by default).
 
 The period of a tick is the time between the moments two consecutive ticks start sending; its deviation is
-``period − 20 ms``. Reported per loop: mean and std of the period, 99th percentile and maximum of
+``period − 20 ms``. With a receiver on the bus (``virtual``), the headline figures are taken from the
+receive-side timestamps of BrakeCmd (``can.bus``), i.e. the command period as the bus sees it. Reported per loop: mean and std of the period, 99th percentile and maximum of
 ``|deviation|``, the send time per tick; ``p99_ratio`` = can p99 / baseline p99.
 """
 from __future__ import annotations
@@ -61,6 +62,7 @@ def bench_can(duration_s: float = 10.0, period_s: float = 0.02, interface: str =
     stamps = np.empty(n)
     send_s = np.empty(n)
     received = 0
+    brake_stamps = []            # receive-side timestamps of BrakeCmd: the period as seen on the bus
     try:
         t0 = ticker.start()
         for i in range(n):
@@ -70,8 +72,10 @@ def bench_can(duration_s: float = 10.0, period_s: float = 0.02, interface: str =
             bridge.tick(now)
             send_s[i] = time.perf_counter() - stamps[i]
             if rx is not None:
-                while rx.recv(timeout=0.0) is not None:
+                while (msg := rx.recv(timeout=0.0)) is not None:
                     received += 1
+                    if msg.arbitration_id == 0x060:
+                        brake_stamps.append(msg.timestamp)
     finally:
         tx.shutdown()
         if rx is not None:
@@ -85,14 +89,19 @@ def bench_can(duration_s: float = 10.0, period_s: float = 0.02, interface: str =
     c["frames_received"] = received
     c["overruns"] = can_overruns
     b["overruns"] = base_overruns
-    meets = (abs(c["mean_period_ms"] - CAN_TARGETS["mean_period_ms"]) <= CAN_TARGETS["mean_period_tolerance_ms"]
-             and c["p99_deviation_ms"] <= CAN_TARGETS["p99_deviation_ms"])
+    primary = c
+    if len(brake_stamps) >= 3:
+        c["bus"] = _stats(np.asarray(brake_stamps), period_s)
+        primary = c["bus"]
+    meets = (abs(primary["mean_period_ms"] - CAN_TARGETS["mean_period_ms"]) <= CAN_TARGETS["mean_period_tolerance_ms"]
+             and primary["p99_deviation_ms"] <= CAN_TARGETS["p99_deviation_ms"])
     return {
         "duration_s": duration_s, "period_s": period_s, "interface": interface, "channel": channel,
-        "mean_period_ms": c["mean_period_ms"], "std_period_ms": c["std_period_ms"],
-        "p99_deviation_ms": c["p99_deviation_ms"], "max_deviation_ms": c["max_deviation_ms"],
+        "mean_period_ms": primary["mean_period_ms"], "std_period_ms": primary["std_period_ms"],
+        "p99_deviation_ms": primary["p99_deviation_ms"], "max_deviation_ms": primary["max_deviation_ms"],
+        "measured_at": "bus" if primary is not c else "scheduler",
         "can": c, "baseline": b,
-        "p99_ratio": c["p99_deviation_ms"] / b["p99_deviation_ms"] if b["p99_deviation_ms"] > 0 else None,
+        "p99_ratio": primary["p99_deviation_ms"] / b["p99_deviation_ms"] if b["p99_deviation_ms"] > 0 else None,
         "targets": CAN_TARGETS, "meets_targets": bool(meets),
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "python_can": can.__version__,
                     "processor": platform.processor() or platform.machine(),
