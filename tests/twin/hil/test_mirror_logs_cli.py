@@ -124,6 +124,16 @@ def test_cli_mirror_dry_run_prints_frames_and_sends_nothing(tmp_path, channel):
         listener.shutdown()
 
 
+def test_cli_mirror_takes_the_brake_commands_lateral_options(tmp_path):
+    res = _cli(["hil", "--mode", "mirror", "--dry-run", "--no-realtime", "--no-plots", "--lateral", "keep",
+                "--road", "curved", "--radius", "150", "--max-time", "3", "--out", str(tmp_path / "m")])
+    assert res.exit_code == 0, res.output
+    scmd = [float(ln.split("SCMD=")[1].split()[0]) for ln in res.output.splitlines() if "SteeringCmd" in ln]
+    assert max(abs(v) for v in scmd) > 5.0                 # degrees at the steering wheel: it steers into the curve
+    cfg = json.loads((tmp_path / "m" / "metrics.json").read_text())["config"]
+    assert (cfg["lateral"], cfg["road"], cfg["radius_m"]) == ("keep", "curved", 150.0)
+
+
 def test_ticker_absolute_deadlines_do_not_drift_and_skip_missed_ticks():
     now = [0.0]
 
