@@ -64,6 +64,12 @@ def bench_can(duration_s: float = 10.0, period_s: float = 0.02, interface: str =
     received = 0
     brake_stamps = []            # receive-side timestamps of BrakeCmd: the period as seen on the bus
     try:
+        # one untimed tick first: the first encode and send pay one-off set-up costs (≈ 15 ms)
+        bridge.submit(cmd, 0.0)
+        bridge.tick(0.0)
+        if rx is not None:
+            while rx.recv(timeout=0.05) is not None:
+                pass
         t0 = ticker.start()
         for i in range(n):
             stamps[i] = ticker.wait()
