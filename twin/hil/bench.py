@@ -61,6 +61,7 @@ def bench_can(duration_s: float = 10.0, period_s: float = 0.02, interface: str =
                      steering_wheel_angle_rad=0.1)
     stamps = np.empty(n)
     send_s = np.empty(n)
+    warmup_sent = 0
     received = 0
     brake_stamps = []            # receive-side timestamps of BrakeCmd: the period as seen on the bus
     try:
@@ -70,6 +71,7 @@ def bench_can(duration_s: float = 10.0, period_s: float = 0.02, interface: str =
         if rx is not None:
             while rx.recv(timeout=0.05) is not None:
                 pass
+        warmup_sent = bridge.counters.sent
         t0 = ticker.start()
         for i in range(n):
             stamps[i] = ticker.wait()
@@ -91,7 +93,7 @@ def bench_can(duration_s: float = 10.0, period_s: float = 0.02, interface: str =
     c = _stats(stamps, period_s)
     c["send_ms_mean"] = float(1e3 * send_s.mean())
     c["send_ms_p99"] = float(1e3 * np.percentile(send_s, 99))
-    c["frames_sent"] = bridge.counters.sent
+    c["frames_sent"] = bridge.counters.sent - warmup_sent
     c["frames_received"] = received
     c["overruns"] = can_overruns
     b["overruns"] = base_overruns
