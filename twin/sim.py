@@ -81,6 +81,7 @@ class Twin:
         self.body_centre_offset_m = float(0.5 * (m.site_pos[self._bumper_site][0] + m.site_pos[self._rear_bumper_site][0]))
         """Forward offset of the body outline's centre from the chassis origin, m."""
         self._steer_act = np.array([m.actuator(f"{p}steer_{w}").id for w in ("fl", "fr")], dtype=np.int64)
+        self._steer_qpos = np.array([m.joint(f"{p}steer_{w}").qposadr[0] for w in ("fl", "fr")], dtype=np.int64)
         veh = config.vehicle
         self.wheel_radius_m = veh.tire.radius_m
         self._params = kernel_params(self.surface, veh.tire, veh.aero.drag_coeff_n_s2_m2, self.dt, config.ideal)
@@ -199,6 +200,11 @@ class Twin:
     def mount_pos(self) -> np.ndarray:
         """World position of the roof-rack sensor mount, m."""
         return self.data.site_xpos[self._mount_site].copy()
+
+    @property
+    def steering_wheel_angle_rad(self) -> float:
+        """The road wheels' actual mean steering angle × the steering ratio, rad (positive left)."""
+        return float(np.mean(self.data.qpos[self._steer_qpos]) * STEERING_RATIO)
 
     def bumper_pos(self) -> np.ndarray:
         """World position of the front bumper's centre, m."""

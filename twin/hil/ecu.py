@@ -333,7 +333,7 @@ class SimulatedEcu:
             return max(-lim, min(lim, v))
 
         wheels = [clamp(float(state[i]), 327.67) for i in (ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR)]
-        angle_deg = clamp(math.degrees(self.applied.steering_wheel_angle_rad), 1638.3)
+        angle_deg = clamp(math.degrees(self.twin.steering_wheel_angle_rad), 1638.3)     # measured, not commanded
         return [
             encode_message("BrakeReport", {"PI": ev_pedal.get("brake", 0.0) if drv_b else 0.0, "PC": brake_pc,
                                            "PO": brake_po, "WDCSRC": wdc, "DRIVER": int(drv_b),

@@ -65,14 +65,15 @@ def twin_yaw_rate_gain(twin: Twin, speed_mps: float, road_wheel_rad: float = GAI
                        hold_s: float = 6.0, control_period_s: float = 0.02) -> dict:
     """Steady yaw rate of the twin for a small steering step at ``speed_mps``, against the linear gain.
 
-    The driver holds the speed; the road-wheel angle steps at t = 0 and is held for ``hold_s``; the
+    The gain is per commanded road-wheel angle (what a controller sees); the steering servo's actual
+    angle and the gain per actual angle are reported too. The driver holds the speed; the road-wheel angle steps at t = 0 and is held for ``hold_s``; the
     steady yaw rate is the mean over the last second.
     """
     twin.reset(speed_mps=speed_mps)
     driver = SpeedHoldDriver(speed_mps, feedforward_fraction=0.0)
     n_ctrl = int(round(control_period_s / twin.dt))
     n = int(round(hold_s / control_period_s))
-    rates, speeds = [], []
+    rates, speeds, angles = [], [], []
     for k in range(n):
         twin.command(DbwCommand(throttle=driver.update(twin.speed_mps, control_period_s),
                                 steering_wheel_angle_rad=road_wheel_rad * STEERING_RATIO))
@@ -80,11 +81,15 @@ def twin_yaw_rate_gain(twin: Twin, speed_mps: float, road_wheel_rad: float = GAI
         if k * control_period_s >= hold_s - 1.0:
             rates.append(twin.yaw_rate_rad_s)
             speeds.append(twin.speed_mps)
+            angles.append(twin.steering_wheel_angle_rad / STEERING_RATIO)
     measured = float(np.mean(rates)) / road_wheel_rad
+    actual = float(np.mean(angles))
     mean_speed = float(np.mean(speeds))
     linear = yaw_rate_gain(twin.bicycle_params(), mean_speed)
     return {"speed_mps": speed_mps, "mean_speed_mps": mean_speed, "road_wheel_angle_rad": road_wheel_rad,
+            "actual_road_wheel_angle_rad": actual,
             "twin_gain_1ps": measured, "linear_gain_1ps": linear, "relative_difference": measured / linear - 1.0,
+            "twin_gain_per_actual_angle_1ps": float(np.mean(rates)) / actual,
             "within_tolerance": bool(abs(measured / linear - 1.0) <= GAIN_TOLERANCE)}
 
 
@@ -149,6 +154,8 @@ def stable_summary(results: dict) -> str:
                      f" over 5–30 m/s, min damping {bare['min_damping']:.3f}")
     for g in results.get("yaw_rate_gain", []):
         lines.append(f"yaw-rate gain at {g['speed_mps']:.0f} m/s: twin {g['twin_gain_1ps']:.3f}, linear "
-                     f"{g['linear_gain_1ps']:.3f} 1/s ({100 * g['relative_difference']:+.1f} %)")
+                     f"{g['linear_gain_1ps']:.3f} 1/s ({100 * g['relative_difference']:+.1f} %; per actual road-wheel "
+                     f"angle {g['twin_gain_per_actual_angle_1ps']:.3f}, "
+                     f"{100 * (g['twin_gain_per_actual_angle_1ps'] / g['linear_gain_1ps'] - 1):+.1f} %)")
     return "\n".join(lines)
 
