@@ -48,6 +48,9 @@ ROAD_END_MARGIN_M = 25.0
 CURVE_LEAD_IN_M = 90.0
 """Straight lead-in of a curved road before its arc, m."""
 
+DLC_LEAD_S = 2.0
+"""Straight driving before the double-lane-change course starts, s (the run ends 20 m past it)."""
+
 DEFAULT_DURATION_S = {"step": 12.0, "keep": 60.0}
 """Duration of a run when none is given, s (the double lane change runs until the course is passed)."""
 DEFAULT_MAX_LATERAL_ACCEL_MPS2 = {"step": 4.0, "keep": 4.0, "double-lane-change": 8.0}
@@ -107,18 +110,13 @@ class LaneScenario(BaseModel):
         if self.duration_s is not None:
             return self.duration_s
         if self.maneuver == "double-lane-change":
-            return (dlc_start_s(self) * self.speed_mps + DoubleLaneChange().length_m + 20.0) / self.speed_mps
+            return DLC_LEAD_S + (DoubleLaneChange().length_m + 20.0) / self.speed_mps
         return DEFAULT_DURATION_S[self.maneuver]
 
     @property
     def lateral_accel_limit_mps2(self) -> float:
         """The controller's lateral-acceleration limit in this run, m/s²."""
         return self.max_lateral_accel_mps2 or DEFAULT_MAX_LATERAL_ACCEL_MPS2[self.maneuver]
-
-
-def dlc_start_s(cfg: LaneScenario) -> float:
-    """Time before the car enters the double-lane-change course, s (2 s of straight driving)."""
-    return 2.0
 
 
 def road_for(cfg: LaneScenario) -> RoadSpec:
@@ -202,7 +200,7 @@ def run_lane(cfg: LaneScenario, twin: Optional[Twin] = None, video_path=None) ->
     twin.reset(speed_mps=cfg.speed_mps, x_m=float(x0), y_m=float(y0), yaw_rad=float(h0))
     course = None
     if cfg.maneuver == "double-lane-change":
-        course = DoubleLaneChange(start_x_m=float(x0) + cfg.speed_mps * dlc_start_s(cfg), centre_y_m=0.0)
+        course = DoubleLaneChange(start_x_m=float(x0) + cfg.speed_mps * DLC_LEAD_S, centre_y_m=0.0)
     truth = _TruthLane(road, course, START_S_M)
     ctl = LateralController(controller_config(cfg, twin))
     veh = twin.config.vehicle
