@@ -18,11 +18,13 @@ _OPTION_OF_FIELD = {
 }
 
 
-def _usage_from_validation(err: ValidationError) -> click.UsageError:
+def _usage_from_validation(err: ValidationError, option_of_field: dict | None = None) -> click.UsageError:
+    """A UsageError naming the option of each invalid field (``option_of_field``: field → option)."""
+    options = _OPTION_OF_FIELD if option_of_field is None else option_of_field
     msgs = []
     for e in err.errors():
         field = ".".join(str(x) for x in e["loc"]) or "configuration"
-        msgs.append(f"{_OPTION_OF_FIELD.get(field, field)}: {e['msg']}")
+        msgs.append(f"{options.get(field, field)}: {e['msg']}")
     return click.UsageError("; ".join(msgs))
 
 

@@ -16,15 +16,6 @@ _OPTION_OF_FIELD = {
 }
 
 
-def _usage(err: ValidationError) -> click.UsageError:
-    msgs = []
-    for e in err.errors():
-        field = ".".join(str(x) for x in e["loc"]) or "configuration"
-        msg = e["msg"].removeprefix("Value error, ")
-        msgs.append(f"{_OPTION_OF_FIELD.get(field, field)}: {msg}" if field != "configuration" else msg)
-    return click.UsageError("; ".join(msgs))
-
-
 def _gain_options(f):
     for decorator in reversed((
         click.option("--kp", type=Bounded(0, 10, "(rad/s)/m"), default=0.13, show_default=True,
@@ -78,6 +69,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
     def lane_cmd(maneuver, road, radius, speed, perception, duration, seed, step_m, step_time, initial_offset, kp,
                  kd, k_r, no_schedule, max_lateral_accel, camera_hz, latency, out, no_plots, no_video) -> None:
         """One lateral-control run; writes metrics.json, trace.csv, lateral.png, path.png and video.mp4."""
+        from twin.cli import _usage_from_validation
         from twin.scenarios.lane import LaneScenario
         from twin.scenarios.lane_outputs import run_and_write_lane
 
@@ -87,7 +79,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
                                initial_offset_m=initial_offset, kp=kp, kd=kd, k_r=k_r, schedule=not no_schedule,
                                max_lateral_accel_mps2=max_lateral_accel, camera_hz=camera_hz, latency_s=latency)
         except ValidationError as err:
-            raise _usage(err) from None
+            raise _usage_from_validation(err, _OPTION_OF_FIELD) from None
         try:
             m = run_and_write_lane(cfg, out, plots=not no_plots, video=not no_video)
         except ValueError as err:         # e.g. a road too long for its radius

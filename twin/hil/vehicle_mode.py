@@ -27,6 +27,7 @@ from perception.tracking import EgoPose
 from twin.hil.bridge import DbwBridge
 from twin.hil.controller_node import BrakeTestController
 from twin.hil.errors import HilConfigError
+from twin.sensors.camera_range import nearest_in_path_range
 
 
 def camera_from_rig(rig, width_px: int, height_px: int) -> PinholeCamera:
@@ -153,22 +154,6 @@ class VehicleLoop:
         self._start_s: Optional[float] = None
 
     # ------------------------------------------------------------------ perception
-    def _select(self, res) -> Optional[RangeMeasurement]:
-        half = self.config.corridor_half_width_m
-        if self.pipeline.tracker is not None:
-            cands = [tr for tr in res.tracks if tr.longitudinal_m > self.mount_x_m and abs(tr.lateral_m) <= half]
-            if not cands:
-                return None
-            tr = min(cands, key=lambda c: c.longitudinal_m)
-            return RangeMeasurement(tr.longitudinal_m - self.mount_x_m, res.stamp_s, tr.var_longitudinal_m2,
-                                    tr.longitudinal_rate_mps)
-        cands = [o for o in res.observations if o.position_car_m is not None
-                 and o.position_car_m[0] > self.mount_x_m and abs(o.position_car_m[1]) <= half]
-        if not cands:
-            return None
-        o = min(cands, key=lambda c: c.position_car_m[0])
-        return RangeMeasurement(float(o.position_car_m[0] - self.mount_x_m), res.stamp_s, float(o.cov_car_m2[0, 0]))
-
     def process_one(self, now_s: float) -> bool:
         """Read and process one frame (stamped on the controller clock ``now_s``); False at the end."""
         got = self.frames.read()
@@ -179,7 +164,8 @@ class VehicleLoop:
         with self._lock:
             pose = self._pose
         res = self.pipeline.process(rgb, now_s, pose)
-        meas = self._select(res)
+        meas = nearest_in_path_range(res, res.stamp_s, self.mount_x_m, self.config.corridor_half_width_m,
+                                    self.pipeline.tracker is not None)
         with self._lock:
             if meas is not None:
                 self._latest = meas

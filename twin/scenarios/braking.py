@@ -26,6 +26,7 @@ from twin.scene.pedestrian import Motion
 from twin.scene.road import RoadSpec
 from twin.sensors.range import NoisyRange, NoisyRangeParams, TruthRange
 from twin.sim import Twin, TwinConfig
+from twin.validation import check_rate_multiples
 from twin.vehicle.actuation import S_BRAKE, S_BRAKE_REQ, S_THROTTLE
 from twin.vehicle.spec import LENGTH_M, WIDTH_M
 from twin.vehicle.step import (ST_BUMPER_X, ST_CHASSIS_X, ST_CHASSIS_Y, ST_MOUNT_X, ST_MOUNT_Y, ST_PITCH, ST_SPEED,
@@ -92,14 +93,7 @@ class BrakeScenario(BaseModel):
         if self.stop_distance_m >= self.pedestrian_distance_m:
             raise ValueError(f"stop_distance_m={self.stop_distance_m} must be less than "
                              f"pedestrian_distance_m={self.pedestrian_distance_m}")
-        for name, period in (("control_period_s", self.control_period_s), ("trace_period_s", self.trace_period_s)):
-            ratio = period / self.timestep_s
-            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-                raise ValueError(f"{name}={period} must be an integer multiple of timestep_s={self.timestep_s}")
-        ratio = self.control_period_s / self.trace_period_s
-        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-            raise ValueError(f"control_period_s={self.control_period_s} must be an integer multiple of "
-                             f"trace_period_s={self.trace_period_s}")
+        check_rate_multiples(self.timestep_s, self.control_period_s, self.trace_period_s)
         return self
 
 

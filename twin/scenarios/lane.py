@@ -24,6 +24,7 @@ from twin.scene.compose import SceneSpec
 from twin.scene.road import RoadSpec
 from twin.scenarios.lane_course import DoubleLaneChange
 from twin.sim import Twin, TwinConfig
+from twin.validation import check_rate_multiples
 from twin.vehicle.spec import LENGTH_M, WIDTH_M
 
 TRACE_COLUMNS = (
@@ -92,14 +93,7 @@ class LaneScenario(BaseModel):
         if self.maneuver != "keep" and self.perception != "truth":
             raise ValueError(f"perception={self.perception!r}: maneuver {self.maneuver!r} supports 'truth' only "
                              "(the camera's lane detector follows one lane; use maneuver 'keep')")
-        for name, period in (("control_period_s", self.control_period_s), ("trace_period_s", self.trace_period_s)):
-            ratio = period / self.timestep_s
-            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-                raise ValueError(f"{name}={period} must be an integer multiple of timestep_s={self.timestep_s}")
-        ratio = self.control_period_s / self.trace_period_s
-        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-            raise ValueError(f"control_period_s={self.control_period_s} must be an integer multiple of "
-                             f"trace_period_s={self.trace_period_s}")
+        check_rate_multiples(self.timestep_s, self.control_period_s, self.trace_period_s)
         if self.maneuver == "step" and self.duration_s is not None and self.duration_s <= self.step_time_s:
             raise ValueError(f"duration_s={self.duration_s} must exceed step_time_s={self.step_time_s}")
         return self

@@ -74,6 +74,29 @@ class FrameRecord:
     rgb: np.ndarray | None = None
 
 
+def nearest_in_path_range(res: FrameResult, stamp_s: float, mount_x_m: float, half_width_m: float,
+                          use_tracks: bool) -> Optional[RangeMeasurement]:
+    """The range the braking controller gets from one frame's result: the nearest pedestrian ahead of the
+    sensor mount within ``half_width_m`` of the car's centre line, measured from the mount (m).
+
+    With ``use_tracks`` the tracker's tracks are used (with their range rate), else the frame's fused
+    observations; None when nothing qualifies.
+    """
+    if use_tracks:
+        cands = [tr for tr in res.tracks if tr.longitudinal_m > mount_x_m and abs(tr.lateral_m) <= half_width_m]
+        if not cands:
+            return None
+        tr = min(cands, key=lambda c: c.longitudinal_m)
+        return RangeMeasurement(tr.longitudinal_m - mount_x_m, stamp_s, tr.var_longitudinal_m2,
+                                tr.longitudinal_rate_mps)
+    cands = [o for o in res.observations if o.position_car_m is not None
+             and o.position_car_m[0] > mount_x_m and abs(o.position_car_m[1]) <= half_width_m]
+    if not cands:
+        return None
+    o = min(cands, key=lambda c: c.position_car_m[0])
+    return RangeMeasurement(float(o.position_car_m[0] - mount_x_m), stamp_s, float(o.cov_car_m2[0, 0]))
+
+
 @dataclass
 class CameraRange:
     """Range source driven by rendered frames; call :meth:`poll` every control tick.
@@ -94,22 +117,6 @@ class CameraRange:
     _in_flight: deque = field(default_factory=deque, init=False)
     _latest: Optional[RangeMeasurement] = field(default=None, init=False)
 
-    def _select(self, res: FrameResult, stamp_s: float) -> Optional[RangeMeasurement]:
-        half = self.params.corridor_half_width_m
-        if self.pipeline.tracker is not None:
-            cands = [tr for tr in res.tracks if tr.longitudinal_m > self.mount_x_m and abs(tr.lateral_m) <= half]
-            if not cands:
-                return None
-            tr = min(cands, key=lambda c: c.longitudinal_m)
-            return RangeMeasurement(tr.longitudinal_m - self.mount_x_m, stamp_s, tr.var_longitudinal_m2,
-                                    tr.longitudinal_rate_mps)
-        cands = [o for o in res.observations if o.position_car_m is not None
-                 and o.position_car_m[0] > self.mount_x_m and abs(o.position_car_m[1]) <= half]
-        if not cands:
-            return None
-        o = min(cands, key=lambda c: c.position_car_m[0])
-        return RangeMeasurement(float(o.position_car_m[0] - self.mount_x_m), stamp_s, float(o.cov_car_m2[0, 0]))
-
     def observe(self, time_s: float) -> None:
         """Take and process a frame if one is due at ``time_s``."""
         if time_s + 1e-9 < self._next_frame_s:
@@ -119,7 +126,8 @@ class CameraRange:
         rgb = self.render()
         t0 = time.perf_counter()
         res = self.pipeline.process(rgb, time_s, self.pose())
-        meas = self._select(res, time_s)
+        meas = nearest_in_path_range(res, time_s, self.mount_x_m, self.params.corridor_half_width_m,
+                                    self.pipeline.tracker is not None)
         wall = time.perf_counter() - t0
         latency = self.params.fixed_latency_s if self.params.latency == "fixed" else wall
         if meas is not None:
