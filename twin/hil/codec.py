@@ -79,21 +79,13 @@ def _fraction_raw(fraction: float) -> int:
     return int(round(fraction * PEDAL_FULL_SCALE))
 
 
-def _message(name: str, signals: dict, timestamp_s: float = 0.0) -> can.Message:
+def encode_message(name: str, signals: dict, timestamp_s: float = 0.0, scaling: bool = True) -> can.Message:
+    """Encode any DBC message from physical values (``scaling=False``: raw integers); missing signals are
+    0, out-of-range values are an error."""
     msg = load_dbc().get_message_by_name(name)
     full = {s.name: 0 for s in msg.signals}
     full.update(signals)
-    data = msg.encode(full, scaling=False, strict=True)
-    return can.Message(arbitration_id=msg.frame_id, data=data, is_extended_id=False, timestamp=timestamp_s,
-                       dlc=msg.length)
-
-
-def encode_message(name: str, signals: dict, timestamp_s: float = 0.0) -> can.Message:
-    """Encode any DBC message from physical values (missing signals are 0; out-of-range is an error)."""
-    msg = load_dbc().get_message_by_name(name)
-    full = {s.name: 0 for s in msg.signals}
-    full.update(signals)
-    data = msg.encode(full, scaling=True, strict=True)
+    data = msg.encode(full, scaling=scaling, strict=True)
     return can.Message(arbitration_id=msg.frame_id, data=data, is_extended_id=False, timestamp=timestamp_s,
                        dlc=msg.length)
 
@@ -161,8 +153,9 @@ def encode_command(cmd: DbwCommand, enable: bool, counts: dict, clear: bool = Fa
     t = {**throttle_signals(cmd.throttle, clamped), **flags, "COUNT": counts[THROTTLE_CMD] & 0xFF}
     s = {**steering_signals(cmd.steering_wheel_angle_rad, cmd.steering_rate_rad_s, clamped, steering_limit_rad),
          **flags, "COUNT": counts[STEERING_CMD] & 0xFF}
-    frames = (_message("BrakeCmd", b, timestamp_s), _message("ThrottleCmd", t, timestamp_s),
-              _message("SteeringCmd", s, timestamp_s))
+    frames = (encode_message("BrakeCmd", b, timestamp_s, scaling=False),
+              encode_message("ThrottleCmd", t, timestamp_s, scaling=False),
+              encode_message("SteeringCmd", s, timestamp_s, scaling=False))
     return EncodedCommand(frames, tuple(clamped))
 
 

@@ -170,13 +170,14 @@ class _TruthLane:
         k = self.road.curvature_1pm if (self.road.kind == "curved" and s > self.road.lead_in_m) else 0.0
         return s, lat, _wrap(yaw - float(h)), k
 
-    def path(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
-        """``(offset, heading error, curvature)`` relative to the path the controller follows."""
+    def path(self, x: float, y: float, yaw: float, lane: tuple[float, float, float, float]
+             ) -> tuple[float, float, float]:
+        """``(offset, heading error, curvature)`` relative to the path the controller follows, given this
+        pose's :meth:`lane` result."""
         if self.course is not None:
             y_ref, h_ref, k_ref = self.course.reference(x)
             return y - float(y_ref), _wrap(yaw - float(h_ref)), float(k_ref)
-        _, lat, dh, k = self.lane(x, y, yaw)
-        return lat, dh, k
+        return lane[1], lane[2], lane[3]
 
 
 def _wrap(a: float) -> float:
@@ -220,8 +221,9 @@ def run_lane(cfg: LaneScenario, twin: Optional[Twin] = None, video_path=None) ->
         st = twin.read_state()
         x, y, yaw, speed = float(st[0]), float(st[1]), float(st[2]), float(st[4])
         r = twin.yaw_rate_rad_s
-        s, lane_off, lane_dh, lane_k = truth.lane(x, y, yaw)
-        path_off, path_dh, path_k = truth.path(x, y, yaw)
+        lane = truth.lane(x, y, yaw)
+        s, lane_off = lane[0], lane[1]
+        path_off, path_dh, path_k = truth.path(x, y, yaw, lane)
         target = cfg.step_m if (cfg.maneuver == "step" and t >= cfg.step_time_s) else 0.0
         if n % traces_per_control == 0:
             if camera is None:
@@ -277,7 +279,7 @@ class _Video:
 
         rig = CameraRig()
         self.lane_camera = camera
-        self.cam = Camera(twin.model, twin.data, rig.width_px, rig.height_px)
+        self.cam = None if camera is not None else Camera(twin.model, twin.data, rig.width_px, rig.height_px)
         self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), self.FPS,
                                       (rig.width_px, rig.height_px))
         self.next_t = 0.0
@@ -288,8 +290,10 @@ class _Video:
         if t + 1e-9 < self.next_t:
             return
         self.next_t += 1.0 / self.FPS
-        if self.lane_camera is not None and self.lane_camera.last_frame is not None:
-            rgb = self.lane_camera.annotate()           # the lane camera's latest frame with its fit
+        if self.lane_camera is not None:
+            if self.lane_camera.last_frame is None:
+                return                                   # no frame taken yet
+            rgb = self.lane_camera.annotate()            # the lane camera's latest frame with its fit
         else:
             rgb = self.cam.render_rgb()
         bgr = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
@@ -299,7 +303,8 @@ class _Video:
 
     def close(self) -> None:
         self.writer.release()
-        self.cam.close()
+        if self.cam is not None:
+            self.cam.close()
 
 
 def _footprint_corners(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, offset_m: float) -> np.ndarray:
