@@ -126,12 +126,7 @@ def _randomise(v: _Variant, rng: np.random.Generator, cfg: DatasetConfig) -> Non
                                   phase0_rad=float(rng.uniform(0, 2 * math.pi))))
         peds.set_scale(i, float(rng.uniform(0.9, 1.1)))
         a = random_appearance(rng)
-        peds.set_colours(i, {"_chest": (*a.shirt, 1), "_upper_arm_left": (*a.shirt, 1), "_upper_arm_right": (*a.shirt, 1),
-                             "_pelvis": (*a.trousers, 1), "_thigh_left": (*a.trousers, 1),
-                             "_thigh_right": (*a.trousers, 1), "_shin_left": (*a.trousers, 1),
-                             "_shin_right": (*a.trousers, 1), "_head": (*a.skin, 1), "_neck": (*a.skin, 1),
-                             "_forearm_left": (*a.skin, 1), "_forearm_right": (*a.skin, 1),
-                             "_hair": (*a.hair, 1), "_foot_left": (*a.shoes, 1), "_foot_right": (*a.shoes, 1)})
+        v.camera.upload_texture(peds.set_appearance(i, a))
     # props: parked cars in the parking strip, poles and signs on the sidewalks; some hidden
     park = road.edges["right_kerb"] + 1.0
     for j in range(len(tw.props)):

@@ -13,11 +13,16 @@ hip 0.53·H, knee 0.285·H, shoulder 0.82·H). A height scale varies individuals
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
+from dm_control import mjcf
 
+from twin.scene.human_model import Skeleton, library
+from twin.scene.human_texture import paint
 from twin.validation import check_ranges
 
 PEDESTRIAN_GROUP = 5
@@ -44,119 +49,151 @@ KINDS = {"adult": ADULT, "child": CHILD}
 
 @dataclass(frozen=True)
 class Appearance:
-    """Colours (RGB, 0–1) of one pedestrian."""
+    """How one pedestrian looks: body, colours (RGB, 0–1) and clothes.
+
+    Parameters
+    ----------
+    skin, hair, shirt, trousers, shoes : tuple
+        Colours of the skin, hair, top, bottom garment and shoes.
+    body : str | None
+        Name of a baked body (:mod:`twin.scene.human_model`); None picks one of the pedestrian's kind
+        with ``body_pick``.
+    body_pick : float
+        In [0, 1): which body of the kind, when ``body`` is None (0: the first, the average one).
+    top_pattern : {"solid", "stripes", "checks", "jacket", "print"}
+    pattern_rgb : tuple
+        Second colour of the top's pattern (stripes, checks, the shirt under a jacket, the print).
+    pattern_scale_m : float
+        Stripe/check width, m.
+    sleeves : {"long", "short", "none"}
+    bottom : {"trousers", "shorts", "skirt"}
+    tights : bool
+        Dark tights under a skirt.
+    hair_style : {"short", "long", "bald"}
+    grain : float
+        Relative std of the fabric/skin grain noise.
+    pattern_seed : int
+        Seed of the grain noise.
+    """
 
     skin: tuple[float, float, float] = (0.80, 0.62, 0.50)
     hair: tuple[float, float, float] = (0.15, 0.10, 0.07)
     shirt: tuple[float, float, float] = (0.15, 0.30, 0.65)
     trousers: tuple[float, float, float] = (0.12, 0.12, 0.15)
     shoes: tuple[float, float, float] = (0.08, 0.08, 0.08)
+    body: str | None = None
+    body_pick: float = 0.0
+    top_pattern: str = "solid"
+    pattern_rgb: tuple[float, float, float] = (0.9, 0.9, 0.9)
+    pattern_scale_m: float = 0.04
+    sleeves: str = "long"
+    bottom: str = "trousers"
+    tights: bool = False
+    hair_style: str = "short"
+    grain: float = 0.04
+    pattern_seed: int = 0
 
+    def __post_init__(self) -> None:
+        for name, allowed in (("top_pattern", TOP_PATTERNS), ("sleeves", SLEEVES), ("bottom", BOTTOMS),
+                              ("hair_style", HAIR_STYLES)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"appearance {name}={getattr(self, name)!r}: allowed {list(allowed)}")
+        check_ranges("appearance", self, {"body_pick": (0.0, 1.0), "pattern_scale_m": (0.005, 0.5),
+                                          "grain": (0.0, 0.5)})
+
+    def body_for(self, kind: str):
+        """The baked :class:`~twin.scene.human_model.Body` this appearance uses on a ``kind`` pedestrian."""
+        lib = library()
+        if self.body is not None:
+            return lib.body(self.body)
+        bodies = lib.of_kind(kind)
+        return bodies[min(len(bodies) - 1, int(self.body_pick * len(bodies)))]
+
+
+TOP_PATTERNS = ("solid", "stripes", "checks", "jacket", "print")
+SLEEVES = ("long", "short", "none")
+BOTTOMS = ("trousers", "shorts", "skirt")
+HAIR_STYLES = ("short", "long", "bald")
 
 SKIN_TONES = ((0.96, 0.80, 0.69), (0.87, 0.68, 0.55), (0.76, 0.57, 0.42), (0.58, 0.40, 0.27),
               (0.42, 0.28, 0.18), (0.30, 0.20, 0.13))
 """Skin colours sampled for variety (light to dark, assumed)."""
 
+CLOTH_COLOURS = ((0.08, 0.08, 0.09), (0.92, 0.92, 0.90), (0.55, 0.55, 0.57), (0.13, 0.20, 0.38),
+                 (0.22, 0.35, 0.60), (0.55, 0.10, 0.12), (0.80, 0.25, 0.20), (0.20, 0.38, 0.22),
+                 (0.40, 0.30, 0.20), (0.75, 0.65, 0.45), (0.85, 0.75, 0.20), (0.45, 0.25, 0.50),
+                 (0.95, 0.55, 0.65), (0.30, 0.55, 0.60))
+"""Common garment colours (black, white, greys, navy, denim, reds, greens, browns, beige, …; assumed)."""
+
+
+def _cloth(rng: np.random.Generator) -> tuple[float, float, float]:
+    """A garment colour: mostly a common one with a small jitter, sometimes anything."""
+    if rng.random() < 0.25:
+        return tuple(float(v) for v in rng.uniform(0.05, 0.95, 3))
+    base = np.array(CLOTH_COLOURS[int(rng.integers(len(CLOTH_COLOURS)))])
+    return tuple(float(v) for v in np.clip(base * rng.uniform(0.85, 1.15) + rng.normal(0, 0.03, 3), 0.02, 0.98))
+
 
 def random_appearance(rng: np.random.Generator) -> Appearance:
-    """Appearance drawn from ``rng`` (skin from :data:`SKIN_TONES`, clothes any colour)."""
+    """Appearance drawn from ``rng``: body, skin tone, hair, top, bottom and shoes."""
     skin = SKIN_TONES[int(rng.integers(len(SKIN_TONES)))]
     hair = tuple(float(v) for v in rng.uniform(0.02, 0.45) * np.array([1.0, 0.8, 0.6]))
-    shirt = tuple(float(v) for v in rng.uniform(0.05, 0.95, 3))
-    trousers = tuple(float(v) for v in rng.uniform(0.05, 0.7, 3))
+    if rng.random() < 0.12:  # grey or blond
+        hair = tuple(float(v) for v in (rng.uniform(0.55, 0.8) * np.array([1.0, 0.95, 0.8])))
+    shirt, trousers = _cloth(rng), _cloth(rng)
+    if rng.random() < 0.35:  # jeans
+        trousers = tuple(float(v) for v in np.array([0.16, 0.24, 0.42]) * rng.uniform(0.7, 1.3))
     shoes = tuple(float(v) for v in rng.uniform(0.02, 0.5) * np.ones(3))
-    return Appearance(skin, hair, shirt, trousers, shoes)
-
-
-@dataclass(frozen=True)
-class Proportions:
-    """Segment lengths and radii for a pedestrian of height ``height_m`` and envelope width."""
-
-    height_m: float
-    width_m: float
-
-    @property
-    def hip_z(self) -> float:
-        return 0.53 * self.height_m
-
-    @property
-    def shoulder_z(self) -> float:
-        return 0.82 * self.height_m
-
-    @property
-    def thigh(self) -> float:
-        return 0.245 * self.height_m
-
-    @property
-    def shin(self) -> float:
-        return self.hip_z - self.thigh - self.foot_h
-
-    @property
-    def foot_h(self) -> float:
-        return 0.04 * self.height_m
-
-    @property
-    def upper_arm(self) -> float:
-        return 0.186 * self.height_m
-
-    @property
-    def forearm(self) -> float:
-        return 0.146 * self.height_m
-
-    @property
-    def head_r(self) -> float:
-        return 0.065 * self.height_m
-
-    @property
-    def limb_r(self) -> float:
-        return 0.032 * self.height_m
-
-    @property
-    def hip_y(self) -> float:
-        return 0.19 * self.width_m
-
-    @property
-    def shoulder_y(self) -> float:
-        return 0.5 * self.width_m - 0.6 * self.limb_r
+    if rng.random() < 0.2:  # white trainers
+        shoes = (0.88, 0.88, 0.86)
+    body_pick = float(rng.random())
+    bottom = str(rng.choice(BOTTOMS, p=[0.7, 0.12, 0.18]))
+    return Appearance(skin, hair, shirt, trousers, shoes, body_pick=body_pick,
+                      top_pattern=str(rng.choice(TOP_PATTERNS, p=[0.45, 0.18, 0.12, 0.15, 0.10])),
+                      pattern_rgb=_cloth(rng), pattern_scale_m=float(rng.uniform(0.015, 0.06)),
+                      sleeves=str(rng.choice(SLEEVES, p=[0.6, 0.32, 0.08])), bottom=bottom,
+                      tights=bool(bottom == "skirt" and rng.random() < 0.4),
+                      hair_style=str(rng.choice(HAIR_STYLES, p=[0.55, 0.38, 0.07])),
+                      grain=float(rng.uniform(0.02, 0.07)), pattern_seed=int(rng.integers(2 ** 31)))
 
 
 def add_pedestrian(worldbody, name: str, target: PedestrianTarget = ADULT,
-                   appearance: Appearance = Appearance()) -> None:
-    """Add one pedestrian's mocap segments (named ``{name}_{segment}``) to an MJCF worldbody."""
-    p = Proportions(target.height_m, target.width_m)
-    vis = dict(contype=0, conaffinity=0, group=PEDESTRIAN_GROUP, density=0)
-    r = p.limb_r
-    bodies = {s: worldbody.add("body", name=f"{name}_{s}", mocap=True, pos=[0, 0, -50.0]) for s in SEGMENTS}
-    torso = bodies["torso"]
-    torso_len = p.shoulder_z - p.hip_z
-    torso.add("geom", name=f"{name}_pelvis", type="capsule", size=[1.15 * r * 1.6, p.hip_y],
-              pos=[0, 0, 0.02 * p.height_m], euler=[math.pi / 2, 0, 0], rgba=(*appearance.trousers, 1), **vis)
-    torso.add("geom", name=f"{name}_chest", type="box",
-              size=[0.09 * p.height_m * target.depth_m / 0.60, p.shoulder_y - 0.2 * r, 0.5 * torso_len],
-              pos=[0, 0, 0.5 * torso_len + 0.01 * p.height_m], rgba=(*appearance.shirt, 1), **vis)
-    torso.add("geom", name=f"{name}_neck", type="capsule", size=[0.6 * r, 0.03 * p.height_m],
-              pos=[0, 0, torso_len + 0.04 * p.height_m], rgba=(*appearance.skin, 1), **vis)
-    head_z = p.height_m - p.hip_z - p.head_r
-    torso.add("geom", name=f"{name}_head", type="ellipsoid", size=[0.95 * p.head_r, 0.85 * p.head_r, p.head_r],
-              pos=[0, 0, head_z], rgba=(*appearance.skin, 1), **vis)
-    torso.add("geom", name=f"{name}_hair", type="ellipsoid", size=[0.98 * p.head_r, 0.88 * p.head_r, 0.6 * p.head_r],
-              pos=[-0.1 * p.head_r, 0, head_z + 0.42 * p.head_r], rgba=(*appearance.hair, 1), **vis)
-    for side in ("left", "right"):
-        bodies[f"upper_arm_{side}"].add("geom", name=f"{name}_upper_arm_{side}", type="capsule",
-                                        fromto=[0, 0, 0, 0, 0, -p.upper_arm], size=[0.9 * r],
-                                        rgba=(*appearance.shirt, 1), **vis)
-        fa = bodies[f"forearm_{side}"]
-        fa.add("geom", name=f"{name}_forearm_{side}", type="capsule", fromto=[0, 0, 0, 0, 0, -p.forearm],
-               size=[0.75 * r], rgba=(*appearance.skin, 1), **vis)
-        bodies[f"thigh_{side}"].add("geom", name=f"{name}_thigh_{side}", type="capsule",
-                                    fromto=[0, 0, 0, 0, 0, -p.thigh], size=[1.2 * r],
-                                    rgba=(*appearance.trousers, 1), **vis)
-        shin = bodies[f"shin_{side}"]
-        shin.add("geom", name=f"{name}_shin_{side}", type="capsule", fromto=[0, 0, 0, 0, 0, -p.shin],
-                 size=[r], rgba=(*appearance.trousers, 1), **vis)
-        shin.add("geom", name=f"{name}_foot_{side}", type="box",
-                 size=[0.075 * p.height_m, 0.9 * r, 0.5 * p.foot_h],
-                 pos=[0.035 * p.height_m, 0, -p.shin - 0.5 * p.foot_h], rgba=(*appearance.shoes, 1), **vis)
+                   appearance: Appearance = Appearance(), kind: str | None = None) -> None:
+    """Add one pedestrian to an MJCF worldbody: its mocap segments (named ``{name}_{segment}``) and a
+    skinned human mesh ``{name}_skin`` bound to them, dressed by a texture ``{name}_clothes``.
+
+    The mesh is the baked body of ``appearance`` for ``kind`` (default: the kind whose height is
+    nearest ``target.height_m``), scaled to ``target.height_m``.
+    """
+    root = worldbody.root
+    kind = kind or nearest_kind(target.height_m)
+    body = appearance.body_for(kind)
+    scale = target.height_m / body.height_m
+    for s in SEGMENTS:
+        worldbody.add("body", name=f"{name}_{s}", mocap=True, pos=[0, 0, -50.0])
+    tex = paint(body, appearance)
+    root.asset.add("texture", name=f"{name}_clothes", type="2d", file=mjcf.Asset(_png(tex), ".png"))
+    root.asset.add("material", name=f"{name}_clothes", texture=f"{name}_clothes", specular=0.08, shininess=0.1)
+    lib = body.library
+    skin = root.deformable.add("skin", name=f"{name}_skin", material=f"{name}_clothes", group=PEDESTRIAN_GROUP,
+                               vertex=(body.vertices * scale).ravel().tolist(),
+                               texcoord=lib.texcoord.ravel().tolist(), face=lib.faces.ravel().tolist())
+    for b, s in enumerate(SEGMENTS):
+        ids = np.flatnonzero(lib.weights[:, b] > 0)
+        skin.add("bone", body=f"{name}_{s}", bindpos=(body.bind_pos[b] * scale).tolist(),
+                 bindquat=body.bind_quat[b].tolist(), vertid=ids.tolist(), vertweight=lib.weights[ids, b].tolist())
+
+
+def nearest_kind(height_m: float) -> str:
+    """The pedestrian kind (``adult``/``child``) whose target height is nearest ``height_m``."""
+    return min(KINDS, key=lambda k: abs(KINDS[k].height_m - height_m))
+
+
+def _png(rgb: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[:, :, ::-1]))
+    if not ok:
+        raise RuntimeError("PNG encoding of a pedestrian texture failed")
+    return buf.tobytes()
 
 
 @dataclass(frozen=True)
@@ -207,48 +244,63 @@ def _quat_yaw_pitch(yaw: float, pitch: float) -> np.ndarray:
     return np.array([cy * cp, -sy * sp, cy * sp, sy * cp])
 
 
+def default_skeleton(target: PedestrianTarget) -> Skeleton:
+    """The skeleton of the default body of the kind nearest ``target``, scaled to its height."""
+    body = Appearance().body_for(nearest_kind(target.height_m))
+    return body.skeleton.scaled(target.height_m / body.height_m)
+
+
 def segment_poses(target: PedestrianTarget, state: GaitState, height_scale: float = 1.0,
-                  ground_z_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                  ground_z_m: float = 0.0, skeleton: Skeleton | None = None) -> tuple[np.ndarray, np.ndarray]:
     """World positions (9×3) and quaternions (9×4) of the :data:`SEGMENTS` for ``state``.
 
     A segment's frame sits at its proximal joint; a limb hangs along its frame's −z. The pelvis height
-    is set so that the lower foot touches the ground, which is at height ``ground_z_m``.
+    is set so that the lower foot's sole touches the ground, which is at height ``ground_z_m``.
+    ``skeleton`` (joint offsets and segment lengths of the body at ``target``'s height) defaults to
+    that of the kind's default body.
     """
-    p = Proportions(target.height_m * height_scale, target.width_m * height_scale)
+    sk = (skeleton or default_skeleton(target)).scaled(height_scale)
     ang = joint_angles(state.speed_mps, state.phase_rad)
     c, s = math.cos(state.heading_rad), math.sin(state.heading_rad)
-    fwd, left = np.array([c, s, 0.0]), np.array([-s, c, 0.0])
+    fwd, left, up = np.array([c, s, 0.0]), np.array([-s, c, 0.0]), np.array([0.0, 0.0, 1.0])
     legs = []
     for i in range(2):
         th, kn = ang["hip"][i], ang["knee"][i]
-        drop = p.thigh * math.cos(th) + p.shin * math.cos(th - kn) + p.foot_h
-        legs.append(drop)
+        legs.append(sk.thigh_m * math.cos(th) + sk.shin_m * math.cos(th - kn) + sk.ankle_z_m)
     hip_z = max(legs)
-    root = np.array([state.x_m, state.y_m, ground_z_m])
-    pelvis = root + np.array([0.0, 0.0, hip_z])
+    pelvis = np.array([state.x_m, state.y_m, ground_z_m + hip_z])
     pos = np.zeros((len(SEGMENTS), 3))
     quat = np.zeros((len(SEGMENTS), 4))
     pos[0] = pelvis
     quat[0] = _quat_yaw_pitch(state.heading_rad, 0.0)
-    shoulder_h = p.shoulder_z - p.hip_z
+    so, ho = sk.shoulder_offset, sk.hip_offset
     for i, side_sign in enumerate((1.0, -1.0)):
         # arms: shoulder → elbow → wrist
-        sh = pelvis + np.array([0, 0, shoulder_h]) + side_sign * p.shoulder_y * left
+        sh = pelvis + so[0] * fwd + side_sign * so[1] * left + so[2] * up
         a_sh, a_el = ang["shoulder"][i], ang["elbow"][i]
         pos[1 + i] = sh
         quat[1 + i] = _quat_yaw_pitch(state.heading_rad, -a_sh)
-        elbow = sh + p.upper_arm * (math.sin(a_sh) * fwd - math.cos(a_sh) * np.array([0, 0, 1.0]))
-        pos[3 + i] = elbow
+        pos[3 + i] = sh + sk.upper_arm_m * (math.sin(a_sh) * fwd - math.cos(a_sh) * up)
         quat[3 + i] = _quat_yaw_pitch(state.heading_rad, -(a_sh + a_el))
         # legs: hip → knee → ankle
-        hp = pelvis + side_sign * p.hip_y * left
+        hp = pelvis + ho[0] * fwd + side_sign * ho[1] * left + ho[2] * up
         th, kn = ang["hip"][i], ang["knee"][i]
         pos[5 + i] = hp
         quat[5 + i] = _quat_yaw_pitch(state.heading_rad, -th)
-        knee = hp + p.thigh * (math.sin(th) * fwd - math.cos(th) * np.array([0, 0, 1.0]))
-        pos[7 + i] = knee
+        pos[7 + i] = hp + sk.thigh_m * (math.sin(th) * fwd - math.cos(th) * up)
         quat[7 + i] = _quat_yaw_pitch(state.heading_rad, -(th - kn))
     return pos, quat
+
+
+@functools.lru_cache(maxsize=64)
+def standing_box(body) -> tuple[np.ndarray, np.ndarray]:
+    """(height, width, length) of ``body``'s mesh in the standing pose, m, and the box centre (forward,
+    left) relative to the point between the feet, m."""
+    target = PedestrianTarget(height_m=body.height_m)
+    pos, quat = segment_poses(target, GaitState(0.0, 0.0), skeleton=body.skeleton)
+    v = body.skin(pos, quat)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    return np.array([hi[2] - lo[2], hi[1] - lo[1], hi[0] - lo[0]]), 0.5 * (lo[:2] + hi[:2])
 
 
 @dataclass(frozen=True)

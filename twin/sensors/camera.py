@@ -55,8 +55,10 @@ class Camera:
         self.renderer = make_renderer(model, self.height_px, self.width_px)
         self.option = mujoco.MjvOption()
         self.option.geomgroup[:] = [1, 1, 1, 0, 0, 1]
+        self.option.skingroup[:] = [1, 1, 1, 0, 0, 1]
         self._isolate = mujoco.MjvOption()
         self._isolate.geomgroup[:] = [0, 0, 0, 0, 0, 1]
+        self._isolate.skingroup[:] = [0, 0, 0, 0, 0, 1]
         self.owner_of_geom = owner_of_geom
 
     def close(self) -> None:
@@ -96,8 +98,13 @@ class Camera:
         self._update(self.option)
         return self.renderer.render()
 
+    def upload_texture(self, texture_id: int) -> None:
+        """Send texture ``texture_id`` to the renderer again after its pixels changed in the model."""
+        mujoco.mjr_uploadTexture(self.model, self.renderer._mjr_context, int(texture_id))
+
     def _geom_ids(self, option: mujoco.MjvOption) -> np.ndarray:
-        """H×W geom ids (−1: no geom) of a segmentation render with ``option``."""
+        """H×W segmentation ids of a render with ``option``: a geom's id, ``ngeom + skin id`` for a skin
+        (skinned pedestrians), −1 for nothing."""
         self.renderer.enable_segmentation_rendering()
         try:
             self._update(option)
@@ -105,11 +112,14 @@ class Camera:
         finally:
             self.renderer.disable_segmentation_rendering()
         ids = seg[:, :, 0].astype(np.int64)
-        ids[seg[:, :, 1] != int(mujoco.mjtObj.mjOBJ_GEOM)] = -1
+        kind = seg[:, :, 1]
+        skin = kind == int(mujoco.mjtObj.mjOBJ_SKIN)
+        ids[skin] += self.model.ngeom
+        ids[(kind != int(mujoco.mjtObj.mjOBJ_GEOM)) & ~skin] = -1
         return ids
 
     def render_segmentation(self) -> np.ndarray:
-        """H×W geom ids (−1: no geom) of the current state."""
+        """H×W segmentation ids of the current state: geom id, ``ngeom + skin id``, or −1."""
         return self._geom_ids(self.option)
 
     def self_mask(self) -> np.ndarray:
@@ -118,6 +128,7 @@ class Camera:
         Fixed for a rigidly mounted camera; on the car it is a calibration image of the hood.
         """
         ids = self.render_segmentation()
+        ids[ids >= self.model.ngeom] = -1
         car_root = self.model.body(f"{CAR_PREFIX}chassis").rootid
         body_root = self.model.body_rootid[self.model.geom_bodyid[np.maximum(ids, 0)]]
         return (ids >= 0) & (body_root == car_root)
@@ -126,11 +137,14 @@ class Camera:
         """H×W boolean mask of pedestrian ``owner`` drawn alone (no occluders): its full silhouette."""
         if self.owner_of_geom is None:
             raise ValueError("render_isolated needs owner_of_geom")
-        groups = self.model.geom_group
+        ng = self.model.ngeom
+        groups, skin_groups = self.model.geom_group, self.model.skin_group
         others = (self.owner_of_geom >= 0) & (self.owner_of_geom != owner)
-        groups[others] = HIDDEN_GROUP
+        groups[others[:ng]] = HIDDEN_GROUP
+        skin_groups[others[ng:]] = HIDDEN_GROUP
         try:
             ids = self._geom_ids(self._isolate)
         finally:
-            groups[others] = PEDESTRIAN_GROUP
+            groups[others[:ng]] = PEDESTRIAN_GROUP
+            skin_groups[others[ng:]] = PEDESTRIAN_GROUP
         return (ids >= 0) & (self.owner_of_geom[np.maximum(ids, 0)] == owner)

@@ -4,11 +4,12 @@ For pedestrian i: ``bbox_visible`` (tight box of its visible pixels, from segmen
 (box of its silhouette rendered alone, i.e. without occluders; clipped to the image),
 ``bbox_projected`` (projection of its 3D box, unclipped), ``truncation`` (share of the projected 3D box
 outside the image), ``occlusion`` (share of its in-image silhouette hidden by other things),
-``dimensions_hwl_m``, ``center_cam_m`` (box centre, OpenCV camera frame), ``location_cam_m`` (bottom
+``dimensions_hwl_m`` (the body mesh's extent in its standing pose), ``center_cam_m`` (box centre, OpenCV camera frame), ``location_cam_m`` (bottom
 centre, KITTI's ``location``), ``rotation_y_rad`` (KITTI: heading about the camera's y axis, 0 = facing
 the camera's +x), ``alpha_rad`` (observation angle ``rotation_y − atan2(x, z)``), ``distance_m``
 (camera to box centre), ``depth_m`` (its z). Boxes are ``[x_min, y_min, x_max, y_max]`` in pixels with
-pixel edges as bounds.
+pixel edges as bounds. Segmentation covers the skinned meshes (MuJoCo labels their pixels
+``mjOBJ_SKIN`` with the skin's id), so visible and full boxes are exact for the mesh as rendered.
 """
 from __future__ import annotations
 
@@ -43,8 +44,10 @@ def pedestrian_labels(camera: Camera, peds: Pedestrians, time_s: float, seg: np.
         if not peds.visible[i]:
             continue
         st = peds.state(i, time_s)
-        h, w, l = peds.target_dims(i)
-        centre_w = np.array([st.x_m, st.y_m, peds.ground_height(st.x_m, st.y_m) + 0.5 * h])
+        (h, w, l), (cx, cy) = peds.box_dims(i)
+        ch, sh = math.cos(st.heading_rad), math.sin(st.heading_rad)
+        bx, by = st.x_m + ch * cx - sh * cy, st.y_m + sh * cx + ch * cy
+        centre_w = np.array([bx, by, peds.ground_height(st.x_m, st.y_m) + 0.5 * h])
         centre = (centre_w - pos) @ rot
         if centre[2] <= 0.1:
             continue

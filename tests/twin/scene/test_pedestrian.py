@@ -16,16 +16,8 @@ def ped_twin():
 
 
 def _extent_z(tw: Twin, i: int) -> tuple[float, float]:
-    mujoco.mj_kinematics(tw.model, tw.data)
-    lo, hi = np.inf, -np.inf
-    for g in np.flatnonzero(tw.pedestrians.geom_owner == i):
-        # conservative vertical extent from the geom's bounding sphere is too loose: use the AABB
-        c = tw.data.geom_xpos[g]
-        r = tw.data.geom_xmat[g].reshape(3, 3)
-        half = tw.model.geom_aabb[g][3:]
-        ext = np.abs(r) @ half
-        lo, hi = min(lo, c[2] - ext[2]), max(hi, c[2] - 0 + ext[2])
-    return lo, hi
+    z = tw.pedestrians.vertices(i, 0.0)[:, 2]
+    return float(z.min()), float(z.max())
 
 
 @pytest.mark.parametrize("i,height", [(0, 1.80), (1, CHILD.height_m)])
@@ -33,7 +25,7 @@ def test_standing_pedestrian_has_the_target_height_and_stands_on_the_ground(ped_
     ped_twin.pedestrians.update(0.0)
     lo, hi = _extent_z(ped_twin, i)
     assert lo == pytest.approx(0.002, abs=0.01)  # on the road surface
-    assert hi - lo == pytest.approx(height, abs=0.015)
+    assert hi - lo == pytest.approx(height, abs=0.005)
 
 
 def test_gait_swings_legs_and_arms_in_step_with_speed():
