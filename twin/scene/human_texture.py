@@ -110,9 +110,10 @@ def paint(body: Body, app: "Appearance") -> np.ndarray:
     head = torso & (z > neck_z)
     face_front = x > eye_x - 0.035 * h
     if hair_style != "bald":
-        hairline = eye_z + 0.045 * h
-        hair = head & ((z > hairline) | ((x < head_x - 0.01 * h) & (z > eye_z - 0.03 * h)))
+        hairline = eye_z + 0.035 * h
+        hair = head & ((z > hairline) | ((x < head_x - 0.005 * h) & (z > eye_z - 0.035 * h)))
         hair |= head & ~face_front & (z > eye_z - 0.01 * h)
+        hair |= head & (ay > eye_y + 0.035 * h) & (z > eye_z + 0.005 * h)  # the sides, above the ears
         if hair_style == "long":
             hair |= (head | top) & (x < head_x - 0.02 * h) & (z > neck_z - 0.12 * h) & (ay < 0.09 * h)
         img[hair] = _rgb(app.hair)

@@ -244,6 +244,33 @@ def _quat_yaw_pitch(yaw: float, pitch: float) -> np.ndarray:
     return np.array([cy * cp, -sy * sp, cy * sp, sy * cp])
 
 
+ARM_ABDUCTION_RAD = 0.10
+"""How far the arms are held out from the body's sides in every pose, rad (assumed; arms pressed to
+the flanks read as a mannequin)."""
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def _quat_yaw_roll_pitch(yaw: float, roll: float, pitch: float) -> np.ndarray:
+    """Quaternion (w, x, y, z) of R_z(yaw)·R_x(roll)·R_y(pitch)."""
+    qz = np.array([math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)])
+    qx = np.array([math.cos(0.5 * roll), math.sin(0.5 * roll), 0.0, 0.0])
+    qy = np.array([math.cos(0.5 * pitch), 0.0, math.sin(0.5 * pitch), 0.0])
+    return _quat_mul(_quat_mul(qz, qx), qy)
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``v`` rotated by the unit quaternion ``q``."""
+    qv = np.concatenate([[0.0], v])
+    conj = q * np.array([1.0, -1.0, -1.0, -1.0])
+    return _quat_mul(_quat_mul(q, qv), conj)[1:]
+
+
 def default_skeleton(target: PedestrianTarget) -> Skeleton:
     """The skeleton of the default body of the kind nearest ``target``, scaled to its height."""
     body = Appearance().body_for(nearest_kind(target.height_m))
@@ -275,13 +302,15 @@ def segment_poses(target: PedestrianTarget, state: GaitState, height_scale: floa
     quat[0] = _quat_yaw_pitch(state.heading_rad, 0.0)
     so, ho = sk.shoulder_offset, sk.hip_offset
     for i, side_sign in enumerate((1.0, -1.0)):
-        # arms: shoulder → elbow → wrist
+        # arms: shoulder → elbow → wrist, held ARM_ABDUCTION_RAD out from the body
         sh = pelvis + so[0] * fwd + side_sign * so[1] * left + so[2] * up
         a_sh, a_el = ang["shoulder"][i], ang["elbow"][i]
+        roll = side_sign * ARM_ABDUCTION_RAD
         pos[1 + i] = sh
-        quat[1 + i] = _quat_yaw_pitch(state.heading_rad, -a_sh)
-        pos[3 + i] = sh + sk.upper_arm_m * (math.sin(a_sh) * fwd - math.cos(a_sh) * up)
-        quat[3 + i] = _quat_yaw_pitch(state.heading_rad, -(a_sh + a_el))
+        quat[1 + i] = _quat_yaw_roll_pitch(state.heading_rad, roll, -a_sh)
+        upper_dir = _rotate(quat[1 + i], np.array([0.0, 0.0, -1.0]))
+        pos[3 + i] = sh + sk.upper_arm_m * upper_dir
+        quat[3 + i] = _quat_yaw_roll_pitch(state.heading_rad, roll, -(a_sh + a_el))
         # legs: hip → knee → ankle
         hp = pelvis + ho[0] * fwd + side_sign * ho[1] * left + ho[2] * up
         th, kn = ang["hip"][i], ang["knee"][i]
