@@ -181,7 +181,7 @@ def build_scene(spec: SceneSpec) -> mjcf.RootElement:
     for i, ped in enumerate(spec.pedestrian_specs()):
         target = PedestrianTarget(ped.height_m, ped.target.width_m * ped.height_scale,
                                   ped.target.depth_m * ped.height_scale)
-        add_pedestrian(root.worldbody, f"pedestrian_{i}", target, ped.appearance)
+        add_pedestrian(root.worldbody, f"pedestrian_{i}", target, ped.appearance, kind=ped.kind)
     for i, prop in enumerate(spec.props):
         add_prop(root.worldbody, f"prop_{i}", prop)
     root.keyframe.add("key", name="home", qpos=home_qpos())
