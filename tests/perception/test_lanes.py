@@ -184,7 +184,7 @@ def test_lane_modules_are_pure():
     import ast
     from pathlib import Path
     root = Path(__file__).resolve().parents[2] / "perception"
-    for name in ("lanes.py", "lane_filter.py"):
+    for name in ("lanes.py", "lane_filter.py", "ssdlite.py", "realism.py"):
         tree = ast.parse((root / name).read_text())
         for node in ast.walk(tree):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
