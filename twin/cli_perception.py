@@ -1,4 +1,4 @@
-"""``twin`` perception commands: train-detector, train-box3d, eval-perception, bench perception."""
+"""``twin`` perception commands: train-detector, train-box3d, eval-perception, eval-realism, bench perception."""
 from __future__ import annotations
 
 import tempfile
@@ -156,6 +156,70 @@ def register(main: click.Group, bench_group: click.Group) -> None:
                              f"tracked {tr if tr is not None else float('nan'):.1f}%")
             click.echo(f"{lighting}: " + "; ".join(parts))
         click.echo(f"daylight targets met: {res['targets_met_daylight']}; written {out}/")
+
+    @main.command("eval-realism")
+    @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+                  help="Output folder: results.json, per_pedestrian.csv, worst_misses.png.")
+    @click.option("--seeds", type=Bounded(1, 100, integer=True), default=3, show_default=True,
+                  help="Appearance seeds (0 … N−1) of paper_static, crossing and occluded_child.")
+    @click.option("--lighting", "lightings", type=click.Choice(["day", "dusk", "night"]), multiple=True,
+                  help="Lighting(s) to render (repeat the option). Default: day, dusk and night.")
+    @click.option("--source", "sources", type=click.Choice(["paper_static", "crossing", "occluded_child", "dataset"]),
+                  multiple=True, help="Source(s) of pedestrians (repeat the option). Default: all four.")
+    @click.option("--dataset-n", type=Bounded(1, 10_000, integer=True), default=60, show_default=True,
+                  help="Images of the `twin dataset`-style sample, per lighting.")
+    @click.option("--dataset-seed", type=Bounded(0, 2**32 - 1, integer=True), default=11, show_default=True,
+                  help="Seed of the dataset sample.")
+    @click.option("--static-fps", type=Bounded(1, 60, "Hz"), default=2.0, show_default=True,
+                  help="Frame rate of paper_static (10 s: 2 s at each of 5, 10, 15, 20, 25 m), Hz.")
+    @click.option("--moving-fps", type=Bounded(1, 60, "Hz"), default=5.0, show_default=True,
+                  help="Frame rate of crossing and occluded_child, Hz.")
+    @click.option("--detector", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+                  help="Detector: a TensorFlow Object Detection API .onnx (SSD), or any COCO / person "
+                       "YOLOv5-ultralytics .pt or .onnx (person class used). Default: the shipped COCO "
+                       "SSDLite-MobileNetV2 (real photographs only).")
+    @click.option("--backend", type=click.Choice(["auto", "ultralytics", "onnx"]), default="auto", show_default=True,
+                  help="YOLO runtime: auto (ultralytics for .pt, onnxruntime for .onnx); onnx with a .pt exports "
+                       "it first (cached). SSD graphs always run on onnxruntime.")
+    @click.option("--imgsz", type=Bounded(64, 1920, "px", integer=True), default=None,
+                  help="YOLO input side, px (multiple of 32; default 416, or a fixed-shape ONNX model's own); "
+                       "each window is resized to it. SSDLite: fixed 300.")
+    def eval_realism_cmd(out, seeds, lightings, sources, dataset_n, dataset_seed, static_fps, moving_fps, detector,
+                         backend, imgsz) -> None:
+        """Realism check: how often a detector trained only on real photographs finds the twin's pedestrians."""
+        from perception.errors import WeightsError
+        from twin.scenarios.realism_eval import RealismEvalConfig, load_realism_detector, run_realism_eval
+        try:
+            cfg = RealismEvalConfig(seeds=tuple(range(seeds)), lightings=tuple(dict.fromkeys(lightings)) or
+                                    ("day", "dusk", "night"), sources=tuple(dict.fromkeys(sources)) or
+                                    ("paper_static", "crossing", "occluded_child", "dataset"),
+                                    dataset_n=dataset_n, dataset_seed=dataset_seed, static_fps=static_fps,
+                                    moving_fps=moving_fps)
+        except ValueError as err:
+            raise click.UsageError(str(err)) from None
+        if imgsz is not None and imgsz % 32:
+            raise click.BadParameter(f"{imgsz}: must be a multiple of 32; allowed range 64 ≤ x ≤ 1920 px",
+                                     param_hint="'--imgsz'")
+        if detector is None and (backend != "auto" or imgsz is not None):
+            raise click.UsageError("--backend and --imgsz apply to a YOLO --detector; the default SSDLite runs "
+                                   "on onnxruntime at its fixed 300 px input")
+        try:
+            det = load_realism_detector(detector, backend=backend, imgsz=imgsz)
+        except (WeightsError, ValueError) as err:
+            raise click.BadParameter(str(err), param_hint="'--detector'") from None
+        res = run_realism_eval(cfg, out, det, progress=True)
+        for source, by_light in res["sources"].items():
+            parts = []
+            for lighting, entry in by_light.items():
+                o = entry["overall"]
+                share = "—" if o["share_found"] is None else f"{o['share_found']:.2f}"
+                parts.append(f"{lighting} {share} of {o['pedestrians']}")
+            click.echo(f"{source}: found " + ", ".join(parts))
+        checks = res["checks"]
+        click.echo(f"targets: paper_static day {checks['paper_static_day']['met']}, dusk "
+                   f"{checks['paper_static_dusk']['met']}, dataset day {checks['dataset_day']['met']} "
+                   f"(None: not run); {res['timing_s']['windows']} windows in {res['timing_s']['total']:.0f} s; "
+                   f"written {out}/")
 
     @bench_group.command("perception")
     @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSON file to write.")
