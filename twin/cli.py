@@ -260,6 +260,23 @@ def bench_render_cmd(out, frames, repeats) -> None:
                f"{result['gpu'] or 'none'}; written {out}")
 
 
+@bench_group.command("skin")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSON file to write.")
+@click.option("--frames", type=Bounded(1, 10_000, integer=True), default=40, show_default=True,
+              help="Frames per timed repetition.")
+@click.option("--repeats", type=Bounded(1, 100, integer=True), default=3, show_default=True,
+              help="Timed repetitions (the methods alternate).")
+def bench_skin_cmd(out, frames, repeats) -> None:
+    """Pedestrian mesh deformation: MuJoCo <skin> against a per-frame vertex update, 3 pedestrians."""
+    from twin.artifacts import write_json_atomic
+    from twin.bench_skin import bench_skin
+    result = bench_skin(frames=frames, repeats=repeats)
+    write_json_atomic(out, result)
+    f = result["fps"]
+    click.echo(f"skin {f['skin']:.1f} fps, vertex update {f['vertex_update']:.1f} fps, no pedestrians "
+               f"{f['no_pedestrians']:.1f} fps (640×360, 3 pedestrians); written {out}")
+
+
 from twin import cli_hil, cli_lanes, cli_lateral, cli_perception  # noqa: E402
 
 for _module in (cli_perception, cli_lateral, cli_lanes, cli_hil):
