@@ -1,0 +1,130 @@
+"""Does the twin-trained detector carry over to real photographs?
+
+Runs a person detector on real photographs with person boxes and reports, per photo, the people found
+(a detection with IoU ≥ 0.5 and score ≥ the threshold) and the false boxes (detections at or above the
+threshold that match no person). Two sources:
+
+* the real photographs that ship inside installed packages (no download): ultralytics' ``bus.jpg``
+  (a street in Madrid: four pedestrians, two of them cut by the image border) and ``zidane.jpg`` (two
+  people, close up), matplotlib's ``grace_hopper.jpg`` (a portrait) — with person boxes drawn by hand
+  for this check (:data:`BUNDLED_PHOTOS`; approximate to a few pixels);
+* any folder of the user's own street photographs in YOLO layout (``images/*.jpg|png`` and
+  ``labels/*.txt`` with ``0 xc yc w h`` normalised rows; other classes ignored).
+"""
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Photo:
+    """One real photograph with its person boxes ``[x0, y0, x1, y1]`` in pixels."""
+
+    name: str
+    path: Path
+    persons: tuple[tuple[float, float, float, float], ...]
+    kind: str = "street"
+
+
+def _package_file(package: str, *parts: str) -> Path | None:
+    spec = importlib.util.find_spec(package)
+    if spec is None or spec.origin is None:
+        return None
+    p = Path(spec.origin).parent.joinpath(*parts)
+    return p if p.is_file() else None
+
+
+BUNDLED_PHOTOS = (
+    ("bus", ("ultralytics", "assets", "bus.jpg"), "street",
+     ((50, 400, 245, 905), (220, 405, 345, 860), (670, 380, 810, 880), (0, 550, 76, 880))),
+    ("zidane", ("ultralytics", "assets", "zidane.jpg"), "close-up",
+     ((175, 200, 1150, 720), (750, 40, 1150, 720))),
+    ("grace_hopper", ("matplotlib", "mpl-data", "sample_data", "grace_hopper.jpg"), "portrait",
+     ((0, 10, 512, 600),)),
+)
+"""(name, package file, kind, hand-drawn person boxes in pixels)."""
+
+
+def bundled_photos() -> list[Photo]:
+    """The :data:`BUNDLED_PHOTOS` whose packages are installed."""
+    out = []
+    for name, (pkg, *parts), kind, boxes in BUNDLED_PHOTOS:
+        p = _package_file(pkg, *parts)
+        if p is not None:
+            out.append(Photo(name, p, tuple(tuple(map(float, b)) for b in boxes), kind))
+    return out
+
+
+def folder_photos(folder: Path) -> tuple[list[Photo], int]:
+    """Photos of a YOLO-layout folder and the number of malformed label lines skipped."""
+    folder = Path(folder)
+    photos, bad = [], 0
+    images = sorted(p for p in (folder / "images").glob("*") if p.suffix.lower() in (".jpg", ".jpeg", ".png"))
+    for img in images:
+        lab = folder / "labels" / (img.stem + ".txt")
+        shape = cv2.imread(str(img), cv2.IMREAD_UNCHANGED)
+        if shape is None:
+            bad += 1
+            continue
+        h, w = shape.shape[:2]
+        boxes = []
+        if lab.is_file():
+            for line in lab.read_text(errors="replace").splitlines():
+                t = line.split()
+                try:
+                    cls, xc, yc, bw, bh = int(t[0]), *map(float, t[1:5])
+                except (ValueError, IndexError):
+                    bad += 1
+                    continue
+                if not all(np.isfinite([xc, yc, bw, bh])) or bw <= 0 or bh <= 0:
+                    bad += 1
+                    continue
+                if cls == 0:
+                    boxes.append(((xc - bw / 2) * w, (yc - bh / 2) * h, (xc + bw / 2) * w, (yc + bh / 2) * h))
+        photos.append(Photo(img.stem, img, tuple(boxes), "user"))
+    return photos, bad
+
+
+def _iou(a, b) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - ix
+    return ix / union if union > 0 else 0.0
+
+
+def score_photo(detections: list[tuple[np.ndarray, float]], persons, threshold: float = 0.3,
+                iou_min: float = 0.5) -> dict:
+    """Greedy one-to-one matching (highest score first) of detections to person boxes."""
+    dets = sorted(((np.asarray(b, float), float(s)) for b, s in detections if s >= threshold), key=lambda d: -d[1])
+    free = list(range(len(persons)))
+    best = [0.0] * len(persons)
+    false = 0
+    for box, s in dets:
+        ious = [(_iou(box, persons[j]), j) for j in free]
+        iou, j = max(ious, default=(0.0, -1))
+        if iou >= iou_min:
+            free.remove(j)
+            best[j] = s
+        else:
+            false += 1
+    return {"persons": len(persons), "found": len(persons) - len(free), "false_boxes": false,
+            "scores": best}
+
+
+def evaluate(detect, photos: list[Photo], threshold: float = 0.3) -> dict:
+    """Run ``detect(rgb) -> [(xyxy, score), …]`` on every photo; per-photo and total figures."""
+    per, tot = [], {"persons": 0, "found": 0, "false_boxes": 0}
+    for ph in photos:
+        bgr = cv2.imread(str(ph.path))
+        if bgr is None:
+            continue
+        r = score_photo(detect(np.ascontiguousarray(bgr[:, :, ::-1])), ph.persons, threshold)
+        per.append({"photo": ph.name, "kind": ph.kind, "path": str(ph.path), **r})
+        for k in tot:
+            tot[k] += r[k]
+    tot["share_found"] = tot["found"] / tot["persons"] if tot["persons"] else None
+    return {"threshold": threshold, "iou_min": 0.5, "photos": per, "total": tot}
