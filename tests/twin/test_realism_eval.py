@@ -10,7 +10,7 @@ from click.testing import CliRunner
 from perception.realism import RANGE_BINS_M, eligible, window_score
 from twin.cli import main
 from twin.scenarios.realism_eval import (DEFAULT_SSDLITE, RealismEvalConfig, TARGETS, check_targets, contact_sheet,
-                                         load_realism_detector)
+                                         load_realism_detector, pick_worst)
 
 
 def _run(args):
@@ -109,6 +109,19 @@ def test_contact_sheet_grid():
     assert sheet.shape == (2 * (200 + 46 + 4) + 4, 6 * (200 + 4) + 4, 3)
     assert sheet[4 + 50, 4 + 67].tolist() == [0, 220, 0]  # the label box's left edge, scaled 2/3
     assert contact_sheet([]).shape[2] == 3
+
+
+def test_worst_tiles_are_shared_out_over_groups_without_near_copies():
+    def item(source, score, seed=0, bin_=1, frame=0):
+        return {"row": {"source": source, "score": score, "seed": seed, "bin": bin_, "frame": frame}}
+    groups = {("paper_static", "day"): [item("paper_static", 0.0, frame=k) for k in range(4)]  # one situation
+              + [item("paper_static", 0.1, bin_=2)],
+              ("crossing", "day"): [item("crossing", s, frame=k, bin_=k) for k, s in enumerate((0.01, 0.02, 0.03))],
+              ("dataset", "night"): [item("dataset", 0.5, frame=7), item("dataset", 0.6, frame=7)]}
+    picked = pick_worst(groups, 5)
+    assert [(it["row"]["source"], it["row"]["score"]) for it in picked] == [
+        ("paper_static", 0.0), ("crossing", 0.01), ("crossing", 0.02), ("paper_static", 0.1), ("dataset", 0.5)]
+    assert len(pick_worst(groups, 100)) == 6
 
 
 @pytest.mark.slow

@@ -59,6 +59,8 @@ all appearance seeds together); dataset sample, daylight, all eligible pedestria
 reported only."""
 CSV_COLUMNS = ("source", "lighting", "seed", "frame", "distance_m", "score", "found", "kind", "box_height_px",
                "occlusion", "truncation", "iou")
+TILE_PX = 200
+"""Side of a contact-sheet tile's image, px."""
 YOLO_CONF = 0.01
 """Score floor of YOLO detectors here (the window score wants low scores too, for the median)."""
 
@@ -285,6 +287,37 @@ def check_targets(sources: dict) -> dict:
             "all_met": None if any(m is None for m in mets) else all(mets)}
 
 
+def _small(rgb: np.ndarray) -> np.ndarray:
+    return cv2.resize(rgb, (TILE_PX, TILE_PX), interpolation=cv2.INTER_AREA)
+
+
+def pick_worst(by_group: dict, n: int) -> list[dict]:
+    """Up to ``n`` contact-sheet items, lowest score first, shared out over the (source, lighting) groups.
+
+    ``by_group`` maps a group to its items, lowest score first (each item's ``row`` has ``seed``,
+    ``frame``, ``bin`` and ``score``). Within a group only the lowest item of each (seed, range bin) is
+    taken — the static scene's frames at one range are near-copies — and the groups take turns, the group
+    with the lowest score first, so that every source and lighting shows its worst cases.
+    """
+    queues = []
+    for items in by_group.values():
+        seen, unique = set(), []
+        for it in items:
+            key = (it["row"]["seed"], it["row"]["bin"]) if it["row"]["source"] != "dataset" else it["row"]["frame"]
+            if key not in seen:
+                seen.add(key)
+                unique.append(it)
+        if unique:
+            queues.append(unique)
+    queues.sort(key=lambda q: q[0]["row"]["score"])
+    picked: list[dict] = []
+    while len(picked) < n and any(queues):
+        for q in queues:
+            if q and len(picked) < n:
+                picked.append(q.pop(0))
+    return sorted(picked, key=lambda it: it["row"]["score"])
+
+
 def _tile(item: dict, side_px: int = 200) -> np.ndarray:
     """One contact-sheet tile (BGR): the window as the detector saw it, label box in green, caption below."""
     img = cv2.resize(item["resized"], (side_px, side_px), interpolation=cv2.INTER_AREA)[:, :, ::-1].copy()
@@ -343,7 +376,7 @@ def run_realism_eval(cfg: RealismEvalConfig, out: Path, detector: RealismDetecto
         from tqdm import tqdm
         iterator = tqdm(units, desc="eval-realism", unit="render")
     rows: list[dict] = []
-    worst: list = []  # heap of (-score, -order, item): the worst_tiles lowest (score, order)
+    worst: dict = {}  # (source, lighting) → heap of (-score, -order, item): its worst_tiles lowest
     frames_seen: dict = {}
     render_s = detect_s = 0.0
     with tempfile.TemporaryDirectory(prefix="twin_realism_") as tmp_str:
@@ -373,11 +406,14 @@ def run_realism_eval(cfg: RealismEvalConfig, out: Path, detector: RealismDetecto
                            "bin": range_bin(float(obj["distance_m"]))}
                     order = len(rows)
                     rows.append(row)
-                    entry = (-ws.score, -order, {"row": row, "resized": ws.resized, "label": ws.label_resized_px})
-                    if len(worst) < cfg.worst_tiles:
-                        heapq.heappush(worst, entry)
-                    elif entry[:2] > worst[0][:2]:
-                        heapq.heapreplace(worst, entry)
+                    heap = worst.setdefault((source, lighting), [])
+                    if len(heap) < cfg.worst_tiles or (-ws.score, -order) > heap[0][:2]:
+                        entry = (-ws.score, -order, {"row": row, "resized": _small(ws.resized),
+                                                     "label": ws.label_resized_px * TILE_PX / ws.resized.shape[0]})
+                        if len(heap) < cfg.worst_tiles:
+                            heapq.heappush(heap, entry)
+                        else:
+                            heapq.heapreplace(heap, entry)
             detect_s += time.perf_counter() - t0
             _empty_folder(tmp)
     sources: dict = {}
@@ -407,7 +443,8 @@ def run_realism_eval(cfg: RealismEvalConfig, out: Path, detector: RealismDetecto
         "timing_s": {"total": time.perf_counter() - t_start, "render": render_s, "detect": detect_s,
                      "windows": len(rows)},
     }
-    items = [e[2] for e in sorted(worst, key=lambda e: (-e[0], -e[1]))]
+    items = pick_worst({k: [e[2] for e in sorted(h, key=lambda e: (-e[0], -e[1]))] for k, h in worst.items()},
+                       cfg.worst_tiles)
     with atomic_output_dir(out) as tmp_out:
         write_json(tmp_out / "results.json", results)
         with open(tmp_out / "per_pedestrian.csv", "w", newline="") as fh:
