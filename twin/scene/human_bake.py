@@ -217,8 +217,116 @@ def triangle_map(uv: np.ndarray, faces: np.ndarray, size: int = TEXTURE_PX) -> n
     return tri
 
 
+# ----------------------------------------------------------------------------------------- decimation
+def _components(n_verts: int, faces: np.ndarray) -> np.ndarray:
+    """Connected-component id of every vertex (UV charts, since seams are split)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    adj = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_verts, n_verts))
+    return connected_components(adj, directed=False)[1]
+
+
+def _barycentric(p: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, float]:
+    """Barycentric coordinates of the point of triangle ``tri`` (3×3) nearest ``p`` (clamped) and the
+    distance to it."""
+    a, b, c = tri
+    v0, v1, v2 = b - a, c - a, p - a
+    d00, d01, d11 = v0 @ v0, v0 @ v1, v1 @ v1
+    d20, d21 = v2 @ v0, v2 @ v1
+    den = d00 * d11 - d01 * d01
+    if den <= 1e-18:
+        w = np.array([1.0, 0.0, 0.0])
+    else:
+        v = (d11 * d20 - d01 * d21) / den
+        u = (d00 * d21 - d01 * d20) / den
+        w = np.clip(np.array([1.0 - v - u, v, u]), 0.0, None)
+        w /= w.sum()
+    return w, float(np.linalg.norm(w @ tri - p))
+
+
+def decimate(verts: np.ndarray, faces: np.ndarray, target_triangles: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Simplify a seam-split mesh, keeping the UV chart borders (``pyfqmr``, quadric error metric).
+
+    Returns the new faces and, for every new vertex, the original triangle it lies on and its
+    barycentric coordinates there — so that every body (same topology, other shape), the UVs and the
+    skinning weights carry over by interpolation.
+    """
+    import pyfqmr
+    from scipy.spatial import cKDTree
+    s = pyfqmr.Simplify()
+    s.setMesh(verts, faces)
+    s.simplify_mesh(target_count=target_triangles, aggressiveness=7, preserve_border=True, verbose=False)
+    v2, f2, _ = s.getMesh()
+    chart_v = _components(len(verts), faces)
+    chart_f = chart_v[faces[:, 0]]
+    centroids = verts[faces].mean(axis=1)
+    # each new component lies on one original chart: vote with the new faces' centroids
+    comp2 = _components(len(v2), f2)
+    nearest_face = cKDTree(centroids).query(v2[f2].mean(axis=1))[1]
+    chart_of_comp = {}
+    for c in np.unique(comp2[f2[:, 0]]):
+        votes = chart_f[nearest_face[comp2[f2[:, 0]] == c]]
+        chart_of_comp[c] = np.bincount(votes).argmax()
+    faces_of_vertex: list[list[int]] = [[] for _ in range(len(verts))]
+    for fi, f in enumerate(faces):
+        for v in f:
+            faces_of_vertex[v].append(fi)
+    trees = {}
+    tri_idx = np.zeros(len(v2), dtype=np.int64)
+    bary = np.zeros((len(v2), 3))
+    for i, p in enumerate(v2):
+        ch = chart_of_comp.get(comp2[i])
+        if ch is None:  # a vertex no face uses
+            ch = chart_v[cKDTree(verts).query(p)[1]]
+        if ch not in trees:
+            ids = np.flatnonzero(chart_v == ch)
+            trees[ch] = (cKDTree(verts[ids]), ids)
+        tree, ids = trees[ch]
+        near = ids[np.atleast_1d(tree.query(p, k=min(6, len(ids)))[1])]
+        best = (np.inf, 0, None)
+        for fi in {f for v in near for f in faces_of_vertex[v]}:
+            w, d = _barycentric(p, verts[faces[fi]])
+            if d < best[0]:
+                best = (d, fi, w)
+        tri_idx[i], bary[i] = best[1], best[2]
+    return f2.astype(np.int32), tri_idx, bary
+
+
+def _interpolate(values: np.ndarray, src: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """New per-vertex values from the original vertices ``src`` (n×3) weighted by ``bary`` (n×3)."""
+    return np.einsum("nk,nk...->n...", bary, values[src])
+
+
+def decimate_below(verts: np.ndarray, faces: np.ndarray, fgroup: np.ndarray, keep: np.ndarray,
+                   target_triangles: int):
+    """:func:`decimate` on the faces not in ``keep``; the kept ones (eyes, the head: small folds such as
+    eyelids and lips that a nearest-surface transfer of UVs gets wrong) stay as they are, and the
+    border between the two is preserved, so nothing cracks.
+
+    Returns new faces, new face groups, and per new vertex its source vertices and weights."""
+    cut = faces[~keep]
+    n_keep = int(keep.sum())
+    f_cut, tri_idx, bary = decimate(verts, cut, max(100, target_triangles - n_keep))
+    src = cut[tri_idx]
+    kept = faces[keep]
+    kept_ids = np.unique(kept)
+    remap = np.full(len(verts), -1)
+    remap[kept_ids] = len(src) + np.arange(len(kept_ids))
+    src = np.concatenate([src, np.repeat(kept_ids[:, None], 3, axis=1)])
+    bary = np.concatenate([bary, np.tile([1.0, 0.0, 0.0], (len(kept_ids), 1))])
+    new_faces = np.concatenate([f_cut, remap[kept]]).astype(np.int32)
+    groups = np.concatenate([np.zeros(len(f_cut), np.int8), fgroup[keep].astype(np.int8)])
+    return new_faces, groups, src, bary
+
+
 # ----------------------------------------------------------------------------------------- bake
-def bake(data: Path, out: Path = BODIES_NPZ) -> dict:
+TARGET_TRIANGLES = 12_000
+"""Triangles per baked body after decimation (of 27 036): about half the software renderer's cost per
+pedestrian, with the silhouette unchanged at camera range."""
+
+
+def bake(data: Path, out: Path = BODIES_NPZ, target_triangles: int = TARGET_TRIANGLES) -> dict:
     """Bake every :data:`RECIPES` body into ``out``; returns a summary."""
     base, uvs, groups = read_obj(data / "mpfb2" / "3dobjs" / "base.obj")
     src, tex, faces, fgroup = split_topology(groups, uvs)
@@ -249,22 +357,39 @@ def bake(data: Path, out: Path = BODIES_NPZ) -> dict:
         verts_all.append((verts * s).astype(np.float32))
         joints_all.append(np.array([joints[k] * s for k in JOINTS], dtype=np.float32))
         heights.append(r.height_m)
+    full_faces = faces
+    if target_triangles and target_triangles < len(faces):
+        v0 = verts_all[0].astype(np.float64)
+        head = v0[full_faces].mean(axis=1)[:, 2] > joints_all[0][list(JOINTS).index("neck")][2] - 0.02
+        faces, fgroup, src_v, bary = decimate_below(v0, full_faces, fgroup, head | (fgroup > 0), target_triangles)
+        verts_all = [_interpolate(v.astype(np.float64), src_v, bary).astype(np.float32) for v in verts_all]
+        tex = _interpolate(tex, src_v, bary)
+        w = _interpolate(weights, src_v, bary)
+        weights = w / w.sum(axis=1, keepdims=True)
+        arrays.update({"faces": faces, "texcoord": tex.astype(np.float32), "face_group": fgroup.astype(np.int8),
+                       "weights": weights.astype(np.float32), "triangle_map": triangle_map(tex, faces)})
     arrays["vertices"] = np.stack(verts_all)
     arrays["joints"] = np.stack(joints_all)
     arrays["heights_m"] = np.array(heights, dtype=np.float32)
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out, **arrays)
-    # the gait model stands the legs straight, a few mm taller than the rest pose: rescale each body so
-    # that its standing pose has the recipe height exactly
+    # the gait model stands the legs straight (a few mm taller than the rest pose), and decimation
+    # moves the soles: scale and shift each body so that its standing pose has the recipe height
+    # exactly with the soles at z = 0
     from twin.scene.human_model import BodyLibrary
-    from twin.scene.pedestrian import standing_box
-    lib = BodyLibrary(out)
-    for i, body in enumerate(lib.bodies):
-        k = body.height_m / float(standing_box(body)[0][0])
-        arrays["vertices"][i] *= k
-        arrays["joints"][i] *= k
-    np.savez_compressed(out, **arrays)
-    return {"bodies": len(RECIPES), "vertices": int(len(src)), "triangles": int(len(faces)),
+    from twin.scene.pedestrian import GaitState, PedestrianTarget, segment_poses
+    for _ in range(2):
+        lib = BodyLibrary(out)
+        for i, body in enumerate(lib.bodies):
+            pos, quat = segment_poses(PedestrianTarget(height_m=body.height_m), GaitState(0.0, 0.0),
+                                      skeleton=body.skeleton)
+            z = body.skin(pos, quat)[:, 2]
+            k = body.height_m / float(z.max() - z.min())
+            for key in ("vertices", "joints"):
+                arrays[key][i] *= k
+                arrays[key][i][:, 2] -= float(z.min()) * k
+        np.savez_compressed(out, **arrays)
+    return {"bodies": len(RECIPES), "vertices": int(arrays["vertices"].shape[1]), "triangles": int(len(faces)),
             "bytes": out.stat().st_size}
 
 
@@ -272,11 +397,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Bake assets/humans/bodies.npz from anny's MakeHuman data folder")
     ap.add_argument("data", type=Path, help="the anny package's data folder (…/anny/data)")
     ap.add_argument("--out", type=Path, default=BODIES_NPZ)
+    ap.add_argument("--triangles", type=int, default=TARGET_TRIANGLES,
+                    help="triangles per body after decimation (0: keep all 27 036; needs pyfqmr otherwise)")
     a = ap.parse_args(argv)
     if not (a.data / "mpfb2" / "3dobjs" / "base.obj").is_file():
         print(f"error: DATA={a.data}: not an anny data folder (no mpfb2/3dobjs/base.obj)", file=sys.stderr)
         return 2
-    print(json.dumps(bake(a.data, a.out)))
+    if not 0 <= a.triangles <= 1_000_000:
+        print(f"error: --triangles {a.triangles}: allowed range [0, 1000000]", file=sys.stderr)
+        return 2
+    print(json.dumps(bake(a.data, a.out, a.triangles)))
     return 0
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 from typing import TYPE_CHECKING
 
+import cv2
 import numpy as np
 
 from twin.scene.human_model import TEXTURE_PX, Body
@@ -21,16 +22,42 @@ if TYPE_CHECKING:
     from twin.scene.pedestrian import Appearance
 
 
+EYE_RGB = (0.28, 0.22, 0.19)
+"""Colour of the eyeballs as seen from a few metres (iris and white blended; assumed)."""
+
+
 @functools.lru_cache(maxsize=32)
 def _texel_attributes(body: Body) -> dict[str, np.ndarray]:
-    """Per texel: rest-pose position (m), dominant segment, whether it is on an eye, and coverage."""
+    """Per texel: rest-pose position on the body (m, interpolated within its triangle), dominant
+    segment, whether it is on an eye, and whether any triangle covers it."""
     lib = body.library
     tri = lib.triangle_map
     covered = tri >= 0
     t = np.where(covered, tri, 0)
-    centroid = body.vertices[lib.faces].mean(axis=1)          # (F, 3)
+    n = tri.shape[0]
+    # barycentric coordinates of each texel centre in its triangle's UV corners (clamped for the
+    # texels grown around the charts)
+    uv = lib.texcoord.astype(np.float64)[lib.faces[t]] * n            # (H, W, 3, 2) texel units
+    cols, rows = np.meshgrid(np.arange(n) + 0.5, np.arange(n) + 0.5)
+    p = np.stack([cols, rows], axis=-1)
+    a, b, c = uv[..., 0, :], uv[..., 1, :], uv[..., 2, :]
+    v0, v1, v2 = b - a, c - a, p - a
+    d00, d01, d11 = (v0 * v0).sum(-1), (v0 * v1).sum(-1), (v1 * v1).sum(-1)
+    d20, d21 = (v2 * v0).sum(-1), (v2 * v1).sum(-1)
+    den = np.where(np.abs(d00 * d11 - d01 * d01) > 1e-12, d00 * d11 - d01 * d01, 1.0)
+    wb = (d11 * d20 - d01 * d21) / den
+    wc = (d00 * d21 - d01 * d20) / den
+    w = np.clip(np.stack([1.0 - wb - wc, wb, wc], axis=-1), 0.0, None)
+    w /= np.maximum(w.sum(-1, keepdims=True), 1e-12)
+    pos = np.einsum("hwk,hwkd->hwd", w, body.vertices[lib.faces[t]])
     seg = lib.weights[lib.faces].sum(axis=1).argmax(axis=1)   # (F,)
-    return {"pos": centroid[t], "seg": seg[t], "eye": (lib.face_group[t] > 0) & covered, "covered": covered}
+    # texels outside every chart copy their nearest chart texel, so mipmaps do not bleed across seams
+    _, labels = cv2.distanceTransformWithLabels((~covered).astype(np.uint8), cv2.DIST_L2, 5,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    nearest = np.zeros(labels.max() + 1, dtype=np.int64)
+    nearest[labels[covered]] = np.flatnonzero(covered.ravel())
+    fill = nearest[labels]
+    return {"pos": pos, "seg": seg[t], "eye": (lib.face_group[t] > 0) & covered, "covered": covered, "fill": fill}
 
 
 def _rgb(c) -> np.ndarray:
@@ -112,20 +139,24 @@ def paint(body: Body, app: "Appearance") -> np.ndarray:
     if hair_style != "bald":
         hairline = eye_z + 0.035 * h
         hair = head & ((z > hairline) | ((x < head_x - 0.005 * h) & (z > eye_z - 0.035 * h)))
-        hair |= head & ~face_front & (z > eye_z - 0.01 * h)
+        behind = x < head_x - 0.02 * h  # the back half of the head (not the eye sockets)
+        hair |= head & behind & (z > eye_z - 0.01 * h)
         hair |= head & (ay > eye_y + 0.035 * h) & (z > eye_z + 0.005 * h)  # the sides, above the ears
         if hair_style == "long":
             hair |= (head | top) & (x < head_x - 0.02 * h) & (z > neck_z - 0.12 * h) & (ay < 0.09 * h)
         img[hair] = _rgb(app.hair)
-    brow = head & face_front & (np.abs(z - (eye_z + 0.016 * h)) < 0.0035 * h) & (np.abs(ay - eye_y) < 0.018 * h)
+    brow = (head & face_front & (np.abs(z - (eye_z + 0.012 * h)) < 0.0025 * h) & (np.abs(ay - eye_y) < 0.011 * h)
+            & (ay > 0.005 * h))
     img[brow] = 0.6 * _rgb(app.hair)
     mouth_z = eye_z - 0.068 * h
     lips = head & face_front & (np.abs(z - mouth_z) < 0.0045 * h) & (ay < 0.018 * h) & (x > eye_x - 0.01 * h)
     img[lips] = _rgb(app.skin) * np.array([0.78, 0.55, 0.55])
-    img[a["eye"]] = (0.30, 0.24, 0.20)
+    img[a["eye"]] = EYE_RGB
     # ---- fabric and skin grain (seeded), a little darkening towards the soles
     grain = rng.normal(0.0, app.grain, img.shape[:2])[..., None]
     img = img * (1.0 + grain)
     img *= (0.85 + 0.15 * np.clip(z / (0.5 * h), 0.0, 1.0))[..., None]
-    img[~a["covered"]] = _rgb(app.skin)
+    flat = img.reshape(-1, 3)
+    img = flat[a["fill"].ravel()].reshape(img.shape)
+    img[:6, -6:] = EYE_RGB  # the eyeballs' reserved corner (see human_bake)
     return np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)[:TEXTURE_PX, :TEXTURE_PX]
