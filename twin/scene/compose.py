@@ -12,7 +12,9 @@ from dm_control import mjcf
 from twin.scene.lighting import Lighting, lighting
 from twin.scene.pedestrian import Motion, PedestrianSpec, PedestrianTarget, add_pedestrian
 from twin.scene.props import PropSpec, add_prop
-from twin.scene.road import RoadSpec, add_road
+from twin.scene.road import RoadSpec, add_road, grass_png
+from twin.scene.sky import SKY_LAYOUT, sky_horizon_rgb, sky_png
+from twin.scene.street import StreetSpec, add_street
 from twin.validation import check_ranges
 
 ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
@@ -87,7 +89,12 @@ class PedestrianPlacement:
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """What goes into a scene."""
+    """What goes into a scene.
+
+    ``street`` dresses the roadside (buildings, trees, fences, furniture, street lights; on by default,
+    seeded from the road's seed); ``sun_dir`` overrides the lighting preset's sun direction (the
+    direction the light travels, z < 0; e.g. from :func:`twin.scene.lighting.lighting_variant`).
+    """
 
     road: RoadSpec = field(default_factory=RoadSpec)
     pedestrians: tuple = ()
@@ -95,11 +102,19 @@ class SceneSpec:
     lighting: str = "day"
     camera: CameraRig = field(default_factory=CameraRig)
     timestep_s: float = 0.002
+    street: StreetSpec = field(default_factory=StreetSpec)
+    sun_dir: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         lighting(self.lighting)
         if not (math.isfinite(self.timestep_s) and 1e-4 <= self.timestep_s <= 0.01):
             raise ValueError(f"timestep_s={self.timestep_s!r}: allowed range [0.0001, 0.01]")
+        if not isinstance(self.street, StreetSpec):
+            raise ValueError(f"street={self.street!r}: must be a StreetSpec")
+        if self.sun_dir is not None:
+            d = np.asarray(self.sun_dir, dtype=float)
+            if d.shape != (3,) or not np.all(np.isfinite(d)) or d[2] >= -1e-6 * np.linalg.norm(d):
+                raise ValueError(f"sun_dir={self.sun_dir!r}: allowed a finite 3-vector pointing down (z < 0)")
 
     def pedestrian_specs(self) -> tuple[PedestrianSpec, ...]:
         """Every pedestrian as a :class:`PedestrianSpec` (placements expanded)."""
@@ -135,7 +150,10 @@ def home_qpos() -> np.ndarray:
 
 
 def build_arena(spec: SceneSpec) -> mjcf.RootElement:
-    """Scene root with options, sky, sun, ground plane and road."""
+    """Scene root with options, sky, sun, ground plane, road and street dressing.
+
+    Shadows stay off.
+    """
     light: Lighting = lighting(spec.lighting)
     root = mjcf.RootElement(model="mkz_scene")
     root.option.timestep = spec.timestep_s
@@ -153,19 +171,22 @@ def build_arena(spec: SceneSpec) -> mjcf.RootElement:
     getattr(root.visual, "global").offheight = max(480, spec.camera.height_px)
     if light.fog_rgba is not None:
         root.visual.rgba.fog = light.fog_rgba
-    root.asset.add("texture", name="sky", type="skybox", builtin="gradient", rgb1=light.sky_top,
-                   rgb2=light.sky_horizon, width=256, height=256)
-    root.asset.add("texture", name="grass", type="2d", builtin="checker", rgb1=[0.26, 0.36, 0.17],
-                   rgb2=[0.30, 0.40, 0.20], width=256, height=256, mark="random", random=0.2,
-                   markrgb=[0.35, 0.33, 0.2])
-    root.asset.add("material", name="grass", texture="grass", texrepeat=[300, 300])
+    street_seed = spec.street.resolved_seed(spec.road)
+    root.asset.add("texture", name="sky", type="skybox", file=mjcf.Asset(sky_png(spec.lighting, street_seed), ".png"),
+                   gridsize=[3, 4], gridlayout=SKY_LAYOUT)
+    root.visual.rgba.haze = [*sky_horizon_rgb(spec.lighting), 1.0]
+    root.asset.add("texture", name="grass", type="2d", file=mjcf.Asset(grass_png(street_seed % 4), ".png"))
+    root.asset.add("material", name="grass", texture="grass", texrepeat=[150, 150], specular=0.02)
     sun_on = any(light.sun_diffuse)
-    root.worldbody.add("light", name="sun", directional=True, pos=[0, 0, 100], dir=light.sun_dir,
+    sun_dir = light.sun_dir if spec.sun_dir is None else tuple(float(c) for c in spec.sun_dir)
+    root.worldbody.add("light", name="sun", directional=True, pos=[0, 0, 100], dir=sun_dir,
                        diffuse=light.sun_diffuse, specular=[0.1, 0.1, 0.1], castshadow=False, active=sun_on)
     # the only collision surface: a plane the tires roll on (drawn 600 m across)
     root.worldbody.add("geom", name="ground", type="plane", size=[600, 600, 1], material="grass",
                        contype=1, conaffinity=1, condim=3, friction=[0.8, 0.005, 0.0001], group=1)
-    add_road(root, spec.road)
+    add_road(root, spec.road, fine_mesh=light.headlights)
+    car_s_m, _ = spec.road.to_road(0.0, 0.0)   # the car's home pose is at the world origin
+    add_street(root, spec.road, spec.street, lights_on=light.headlights, from_s_m=car_s_m)
     return root
 
 

@@ -13,6 +13,7 @@ exactly, with one geom to render).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -167,18 +168,108 @@ class RoadSpec:
 
 
 DASH_ON_M, DASH_OFF_M, LINE_WIDTH_M = 3.05, 9.14, 0.15
+ROAD_TEXTURE_PERIODS = 4
+"""Dash periods (4 × 12.19 m = 48.8 m of road) one copy of the road texture covers, so its wear does not
+repeat every dash."""
+ROAD_MESH_STEP_M = 1.0
+"""Grid spacing of the carriageway and sidewalk meshes when spot lights are on (dusk, night), m.
+MuJoCo lights with the fixed-function pipeline, i.e. per vertex: a street lamp's or a low beam's pool
+of light shows only where the surface has vertices, so lit roads are a 1 m grid (≈ 22 triangles per
+metre of road). In daylight (a directional sun only) a flat strip shades the same at any tessellation,
+so the road stays one quad per 2 m there (cheaper to draw)."""
+
+
+def _blob_noise(rng: np.random.Generator, h_px: int, w_px: int, cell_px: float) -> np.ndarray:
+    """Smooth noise in about [−1, 1] (h×w) with features about ``cell_px`` across (up-sampled random grid)."""
+    gh, gw = max(2, int(h_px / cell_px) + 2), max(2, int(w_px / cell_px) + 2)
+    grid = rng.normal(0.0, 1.0, (gh, gw)).astype(np.float32)
+    return cv2.resize(grid, (w_px, h_px), interpolation=cv2.INTER_CUBIC)
+
+
+def _wear(spec: RoadSpec, rng: np.random.Generator, h_px: int, w_px: int, px_per_m: float) -> np.ndarray:
+    """Additive shading (h×w, DN) of asphalt wear: blotches, repair patches, tyre tracks, oil, cracks.
+
+    Contrasts are kept low and edges soft (all assumed): the lane detector looks for narrow features
+    brighter than the asphalt on both sides, so nothing here is bright and narrow — cracks and oil are
+    dark, patches are metres across, the wheel tracks differ by ≈ 3 DN — and the wear fades out within
+    0.6 m of each marking line.
+    """
+    e = spec.edges
+    hi = e["left_kerb"]
+    wear = np.zeros((h_px, w_px), np.float32)
+
+    def row(lateral_m: float) -> float:
+        return (hi - lateral_m) * px_per_m
+
+    # weathering blotches: ±6 DN metres across, ±3 DN finer
+    wear += 6.0 * _blob_noise(rng, h_px, w_px, 3.0 * px_per_m) + 3.0 * _blob_noise(rng, h_px, w_px, 0.7 * px_per_m)
+    # tyre-polished wheel tracks in each lane: ±0.85 m from its centre, 0.5 m wide, slightly darker
+    rows = np.arange(h_px, dtype=np.float32)[:, None]
+    for lane_centre in (0.0, spec.lane_width_m):
+        for side in (-0.85, 0.85):
+            d = (rows - row(lane_centre + side)) / (0.25 * px_per_m)
+            wear -= 3.0 * np.exp(-0.5 * d ** 2) * (0.7 + 0.3 * _blob_noise(rng, 1, w_px, 2 * px_per_m))
+    # gutter: dirt along the kerbs
+    for lateral, sign in ((e["right_kerb"], 1.0), (e["left_kerb"], -1.0)):
+        d = np.clip(sign * (row(lateral) - rows) / (0.35 * px_per_m), 0.0, None)
+        wear -= 7.0 * np.exp(-d)
+    # repair patches: rectangles, newer (darker) or older (lighter) asphalt, softened edges
+    patches = np.zeros_like(wear)
+    for _ in range(int(rng.integers(3, 7))):
+        pw, ph = rng.uniform(1.0, 4.5) * px_per_m, rng.uniform(0.8, 3.0) * px_per_m
+        x0, y0 = rng.uniform(0, w_px - pw), rng.uniform(0, h_px - ph)
+        shade = float(rng.choice([-15.0, -11.0, 9.0]))
+        cv2.rectangle(patches, (int(x0), int(y0)), (int(x0 + pw), int(y0 + ph)), shade, -1)
+    wear += cv2.GaussianBlur(patches, (0, 0), 1.2)
+    # oil drips: dark blots along the lane centres and in the parking strip
+    oil = np.zeros_like(wear)
+    lanes = (0.0, spec.lane_width_m, e["right_kerb"] + 0.5 * spec.parking_width_m)
+    for _ in range(int(rng.integers(10, 18))):
+        lat = float(rng.choice(lanes)) + rng.normal(0.0, 0.25)
+        c = (int(rng.uniform(0, w_px)), int(row(lat)))
+        axes = (int(rng.uniform(0.15, 0.6) * px_per_m), int(rng.uniform(0.1, 0.35) * px_per_m))
+        cv2.ellipse(oil, c, axes, float(rng.uniform(0, 180)), 0, 360, float(rng.uniform(-22.0, -10.0)), -1)
+    wear += cv2.GaussianBlur(oil, (0, 0), 2.0)
+    # cracks: thin dark random walks, mostly along the road, a few across
+    cracks = np.zeros_like(wear)
+    for _ in range(int(rng.integers(5, 10))):
+        along = rng.random() < 0.7
+        x, y = rng.uniform(0, w_px), rng.uniform(0, h_px)
+        ang = (0.0 if along else 0.5 * math.pi) + rng.normal(0.0, 0.3)
+        pts = []
+        for _ in range(int(rng.integers(8, 30))):
+            pts.append((x, y))
+            ang += rng.normal(0.0, 0.35)
+            step = rng.uniform(0.2, 0.5) * px_per_m
+            x, y = x + step * math.cos(ang), y + step * math.sin(ang)
+        cv2.polylines(cracks, [np.array(pts, np.int32)], False, float(rng.uniform(-30.0, -16.0)), int(rng.integers(1, 3)), cv2.LINE_AA)
+    wear += cracks
+    # keep the asphalt next to the markings plain (measured: wear up to the lines tilted the lane
+    # detector's heading by up to 0.01 rad at dusk): full wear from 0.6 m off a line, none within 0.25 m
+    calm = np.ones((h_px, 1), np.float32)
+    for line in (e["right_edge_line"], e["centre_line"], e["left_edge_line"]):
+        dist = np.abs(rows - row(line)) / px_per_m
+        calm = np.minimum(calm, np.clip((dist - 0.25) / 0.35, 0.0, 1.0))
+    return wear * calm
 
 
 def _road_texture(spec: RoadSpec, px_per_m: float = 24.0) -> tuple[np.ndarray, float]:
-    """RGB texture of one dash period of the carriageway (u along the road, v across) and its width (m)."""
+    """RGB texture of :data:`ROAD_TEXTURE_PERIODS` dash periods of the carriageway (u along the road,
+    v across; row 0 is the left edge) and its width (m).
+
+    Asphalt speckle and wear (:func:`_wear`) first, then the markings on top, crisp, in the same
+    places as ever (every period starts with a centre-line dash). Deterministic from ``spec.seed``.
+    """
     e = spec.edges
     lo, hi = e["right_kerb"], e["left_kerb"]
     width_m = hi - lo
     period = DASH_ON_M + DASH_OFF_M
-    h_px, w_px = int(round(width_m * px_per_m)), int(round(period * px_per_m))
+    period_px = int(round(period * px_per_m))
+    h_px, w_px = int(round(width_m * px_per_m)), period_px * ROAD_TEXTURE_PERIODS
     rng = np.random.default_rng(spec.seed)
     base = np.array(spec.asphalt_rgb) * 255.0
     tex = base + rng.normal(0.0, 9.0, (h_px, w_px, 1)) + rng.normal(0.0, 3.0, (h_px, w_px, 3))
+    tex += _wear(spec, rng, h_px, w_px, px_per_m)[:, :, None]
     half_line = 0.5 * LINE_WIDTH_M * px_per_m
 
     def rows(lateral):
@@ -186,35 +277,103 @@ def _road_texture(spec: RoadSpec, px_per_m: float = 24.0) -> tuple[np.ndarray, f
         return slice(int(round(c - half_line)), int(round(c + half_line)))
 
     paint = np.array([236.0, 236.0, 230.0])
-    tex[rows(e["right_edge_line"]), :] = paint
-    tex[rows(e["left_edge_line"]), :] = paint
-    tex[rows(e["centre_line"]), : int(round(DASH_ON_M * px_per_m))] = paint
+    grain = rng.normal(0.0, 4.0, (h_px, w_px, 1))
+    tex[rows(e["right_edge_line"]), :] = paint + grain[rows(e["right_edge_line"]), :]
+    tex[rows(e["left_edge_line"]), :] = paint + grain[rows(e["left_edge_line"]), :]
+    dash_px = int(round(DASH_ON_M * px_per_m))
+    for k in range(ROAD_TEXTURE_PERIODS):
+        cols = slice(k * period_px, k * period_px + dash_px)
+        tex[rows(e["centre_line"]), cols] = paint + grain[rows(e["centre_line"]), cols]
     return np.clip(tex, 0, 255).astype(np.uint8), width_m
 
 
+def _paving_texture(seed: int, width_m: float, length_m: float = 8.0, px_per_m: float = 32.0) -> np.ndarray:
+    """Concrete sidewalk slabs (u along ``length_m`` of sidewalk, v across its ``width_m``): per-slab shade,
+    dark joints, stains, and a kerb-stone band along both long edges (the kerb top on the road side)."""
+    rng = np.random.default_rng([seed, 11])
+    h_px, w_px = max(8, int(round(width_m * px_per_m))), int(round(length_m * px_per_m))
+    tex = 176.0 + rng.normal(0.0, 6.0, (h_px, w_px, 1)) + rng.normal(0.0, 1.5, (h_px, w_px, 3))
+    tex += 4.0 * _blob_noise(rng, h_px, w_px, 0.8 * px_per_m)[:, :, None]
+    slab_along = 1.25
+    n_across = max(1, int(round((width_m - 0.3) / 1.25)))
+    kerb_px = int(round(0.15 * px_per_m))
+    xs = np.arange(0, w_px + 1, slab_along * px_per_m)
+    ys = np.linspace(kerb_px, h_px - kerb_px, n_across + 1)
+    for i in range(len(xs) - 1):
+        for j in range(n_across):
+            tex[int(ys[j]):int(ys[j + 1]), int(xs[i]):int(xs[i + 1])] += rng.normal(0.0, 5.0)
+    for _ in range(int(rng.integers(2, 6))):   # stains
+        c = (int(rng.uniform(0, w_px)), int(rng.uniform(0, h_px)))
+        stain = np.zeros((h_px, w_px), np.float32)
+        cv2.circle(stain, c, int(rng.uniform(0.1, 0.4) * px_per_m), float(rng.uniform(-18, -8)), -1)
+        tex += cv2.GaussianBlur(stain, (0, 0), 3.0)[:, :, None]
+    joint = np.array([138.0, 138.0, 135.0])
+    for x in xs:
+        tex[:, int(x):int(x) + 1] = joint
+    for y in ys:
+        tex[int(y):int(y) + 1, :] = joint
+    for band in (slice(0, kerb_px), slice(h_px - kerb_px, h_px)):   # kerb stones: lighter, 1 m joints
+        tex[band] = 192.0 + rng.normal(0.0, 4.0, (tex[band].shape[0], w_px, 1))
+        for x in np.arange(0, w_px, px_per_m):
+            tex[band, int(x):int(x) + 1] = joint
+    return np.clip(tex, 0, 255).astype(np.uint8)
+
+
+def _kerb_texture(seed: int, length_m: float = 8.0, px_per_m: float = 32.0, height_px: int = 8) -> np.ndarray:
+    """Kerb face (u along ``length_m``, v down its height): 1 m stones of slightly varied shade, dark joints,
+    road grime towards the bottom."""
+    rng = np.random.default_rng([seed, 12])
+    w_px = int(round(length_m * px_per_m))
+    tex = 170.0 + rng.normal(0.0, 5.0, (height_px, w_px, 1)) + rng.normal(0.0, 1.5, (height_px, w_px, 3))
+    for x in range(0, w_px, int(px_per_m)):
+        tex[:, x:x + int(px_per_m)] += rng.normal(0.0, 6.0)
+        tex[:, x:x + 1] = 105.0
+    tex -= np.linspace(0.0, 40.0, height_px)[:, None, None]
+    return np.clip(tex, 0, 255).astype(np.uint8)
+
+
+@functools.lru_cache(maxsize=8)
+def grass_png(seed: int, size_px: int = 256) -> bytes:
+    """PNG of a tileable-looking lawn texture (one tile ≈ 8 m of ground): greens at several scales, dry
+    patches and dark tufts, seeded."""
+    rng = np.random.default_rng([seed, 13])
+    tex = np.empty((size_px, size_px, 3), np.float32)
+    tex[:] = (66, 92, 44)
+    for cell, amp in ((64, 10.0), (16, 8.0), (4, 8.0)):
+        tex += amp * _blob_noise(rng, size_px, size_px, cell)[:, :, None]
+    tex += rng.normal(0.0, 9.0, (size_px, size_px, 1)) + rng.normal(0.0, 3.0, (size_px, size_px, 3))
+    dry = np.clip(_blob_noise(rng, size_px, size_px, 48) - 0.8, 0.0, 1.0)[:, :, None]
+    tex = tex * (1 - 0.5 * dry) + np.array([120, 112, 70], np.float32) * 0.5 * dry
+    # wrap the borders so the tile edges meet
+    blend = np.linspace(0.0, 1.0, 16, dtype=np.float32)
+    tex[:, :16] = tex[:, :16] * blend[None, :, None] + tex[:, -16:][:, ::-1] * (1 - blend[None, :, None])
+    tex[:16] = tex[:16] * blend[:, None, None] + tex[-16:][::-1] * (1 - blend[:, None, None])
+    return _png(np.clip(tex, 0, 255).astype(np.uint8))
+
+
 def _png(rgb: np.ndarray) -> bytes:
-    ok, buf = cv2.imencode(".png", rgb[:, :, ::-1])
+    ok, buf = cv2.imencode(".png", rgb[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 1])
     if not ok:
         raise RuntimeError("PNG encoding of a generated texture failed")
     return buf.tobytes()
 
 
 def _strip_mesh(spec: RoadSpec, lat_lo: float, lat_hi: float, z_lo: float, z_hi: float, u_period: float,
-                step_m: float = 2.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices, texcoords and faces of a surface strip between two lateral offsets (z may differ: a kerb face)."""
+                step_m: float = 2.0, n_across: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, texcoords and faces of a surface strip between two lateral offsets (z may differ: a kerb
+    face), a grid of ``step_m`` along and ``n_across`` cells across (v = 1 at ``lat_lo``, 0 at ``lat_hi``)."""
     n = max(2, int(math.ceil(spec.length_m / step_m)) + 1)
     s = np.linspace(0.0, spec.length_m, n)
-    verts, tcs = [], []
-    for lat, z, v in ((lat_lo, z_lo, 1.0), (lat_hi, z_hi, 0.0)):
-        x, y, _ = spec.point(s, lat)
-        verts.append(np.stack([x, y, np.full_like(s, z)], axis=1))
-        tcs.append(np.stack([s / u_period, np.full_like(s, v)], axis=1))
-    v = np.empty((2 * n, 3))
-    t = np.empty((2 * n, 2))
-    v[0::2], v[1::2] = verts
-    t[0::2], t[1::2] = tcs
-    i = np.arange(n - 1)
-    a, b, c, d = 2 * i, 2 * i + 1, 2 * i + 2, 2 * i + 3
+    f = np.linspace(0.0, 1.0, n_across + 1)
+    m = n_across + 1
+    x, y, _ = spec.point(s[:, None], lat_lo + (lat_hi - lat_lo) * f[None, :])
+    z = np.broadcast_to(z_lo + (z_hi - z_lo) * f[None, :], x.shape)
+    v = np.stack([x, y, z], axis=-1).reshape(-1, 3)
+    t = np.stack([np.broadcast_to(s[:, None] / u_period, x.shape), np.broadcast_to(1.0 - f[None, :], x.shape)],
+                 axis=-1).reshape(-1, 2)
+    i, j = np.meshgrid(np.arange(n - 1), np.arange(n_across), indexing="ij")
+    a = (i * m + j).ravel()
+    b, c, d = a + 1, a + m, a + m + 1
     faces = np.concatenate([np.stack([a, c, b], 1), np.stack([b, c, d], 1)])
     return v, t, faces
 
@@ -226,27 +385,36 @@ def _add_mesh(root, name, material, verts, tcs, faces, z_offset=0.0):
                        group=ROAD_GROUP, pos=[0, 0, z_offset])
 
 
-def add_road(root: mjcf.RootElement, spec: RoadSpec) -> None:
-    """Add the road surface, kerbs and sidewalks of ``spec`` to ``root``."""
+def add_road(root: mjcf.RootElement, spec: RoadSpec, fine_mesh: bool = False) -> None:
+    """Add the road surface, kerbs and sidewalks of ``spec`` to ``root`` (``fine_mesh``: a
+    :data:`ROAD_MESH_STEP_M` grid for spot lights to show on; otherwise one quad per 2 m)."""
     tex, width_m = _road_texture(spec)
     root.asset.add("texture", name="road_surface", type="2d", file=mjcf.Asset(_png(tex), ".png"))
     root.asset.add("material", name="road_surface", texture="road_surface", specular=0.15, shininess=0.1)
     e = spec.edges
-    period = DASH_ON_M + DASH_OFF_M
-    _add_mesh(root, "road_surface", "road_surface", *_strip_mesh(spec, e["right_kerb"], e["left_kerb"], ROAD_SURFACE_Z_M, ROAD_SURFACE_Z_M,
-                                                                 period))
-    rng = np.random.default_rng(spec.seed + 1)
-    concrete = np.clip(178 + rng.normal(0, 7, (64, 64, 1)) + rng.normal(0, 2, (64, 64, 3)), 0, 255).astype(np.uint8)
-    root.asset.add("texture", name="concrete", type="2d", file=mjcf.Asset(_png(concrete), ".png"))
+    period = (DASH_ON_M + DASH_OFF_M) * ROAD_TEXTURE_PERIODS
+    step_m = ROAD_MESH_STEP_M if fine_mesh else 2.0
+
+    def cells(width_m: float) -> int:
+        return max(1, int(math.ceil(width_m / ROAD_MESH_STEP_M))) if fine_mesh else 1
+
+    _add_mesh(root, "road_surface", "road_surface",
+              *_strip_mesh(spec, e["right_kerb"], e["left_kerb"], ROAD_SURFACE_Z_M, ROAD_SURFACE_Z_M, period,
+                           step_m=step_m, n_across=cells(e["left_kerb"] - e["right_kerb"])))
+    paving_len_m = 8.0
+    root.asset.add("texture", name="concrete", type="2d",
+                   file=mjcf.Asset(_png(_paving_texture(spec.seed, max(spec.sidewalk_width_m, 0.5), paving_len_m)), ".png"))
     root.asset.add("material", name="sidewalk", texture="concrete", specular=0.05)
-    root.asset.add("material", name="kerb", rgba=[0.62, 0.62, 0.60, 1], specular=0.05)
+    root.asset.add("texture", name="kerb", type="2d", file=mjcf.Asset(_png(_kerb_texture(spec.seed, paving_len_m)), ".png"))
+    root.asset.add("material", name="kerb", texture="kerb", specular=0.05)
     hk = spec.kerb_height_m
     for side, lat, sign in (("right", e["right_kerb"], -1.0), ("left", e["left_kerb"], 1.0)):
         if hk > 0:
-            _add_mesh(root, f"kerb_{side}", "kerb", *_strip_mesh(spec, lat, lat, 0.0, hk, 1.0))
+            _add_mesh(root, f"kerb_{side}", "kerb", *_strip_mesh(spec, lat, lat, 0.0, hk, paving_len_m))
         if spec.sidewalk_width_m > 0:
             a, b = sorted((lat, lat + sign * spec.sidewalk_width_m))
-            _add_mesh(root, f"sidewalk_{side}", "sidewalk", *_strip_mesh(spec, a, b, hk, hk, 2.0))
+            _add_mesh(root, f"sidewalk_{side}", "sidewalk",
+                      *_strip_mesh(spec, a, b, hk, hk, paving_len_m, step_m=step_m, n_across=cells(b - a)))
 
 
 def sidewalk_centre_lateral_m(spec: RoadSpec, side: str) -> float:
