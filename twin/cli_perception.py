@@ -221,6 +221,39 @@ def register(main: click.Group, bench_group: click.Group) -> None:
                    f"(None: not run); {res['timing_s']['windows']} windows in {res['timing_s']['total']:.0f} s; "
                    f"written {out}/")
 
+    @main.command("eval-real-photos")
+    @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+                  help="Output folder: results.json and detections.png.")
+    @click.option("--detector", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+                  help="Person detector .pt/.onnx (default: the shipped twin-trained YOLOv5n).")
+    @click.option("--photos", type=click.Path(file_okay=False, exists=True, path_type=Path), default=None,
+                  help="Also a folder of your own photographs: images/*.jpg|png with YOLO labels/*.txt "
+                       "(class 0 = person).")
+    @click.option("--imgsz", type=Bounded(64, 1920, "px", integer=True), default=416, show_default=True,
+                  help="Detector input side, px (multiple of 32).")
+    @click.option("--threshold", type=Bounded(0, 1, lo_open=True), default=0.3, show_default=True,
+                  help="Score from which a detection counts (found, or a false box).")
+    def eval_real_photos_cmd(out, detector, photos, imgsz, threshold) -> None:
+        """Does a (twin-trained) detector carry over to real photographs? People found and false boxes."""
+        from perception.detector import load_detector
+        from perception.errors import WeightsError
+        from twin.scenarios.real_photos import run_real_photo_eval
+        if imgsz % 32:
+            raise click.BadParameter(f"{imgsz}: must be a multiple of 32; allowed range 64 ≤ x ≤ 1920 px",
+                                     param_hint="'--imgsz'")
+        path = detector or Path(__file__).resolve().parents[1] / "assets" / "weights" / "yolov5n_person.pt"
+        try:
+            det = load_detector(path, conf=min(0.05, threshold), imgsz=imgsz)
+        except (WeightsError, ValueError) as err:
+            raise click.BadParameter(str(err), param_hint="'--detector'") from None
+        try:
+            res = run_real_photo_eval(det, out, photos_dir=photos, threshold=threshold, detector_path=path)
+        except ValueError as err:
+            raise click.BadParameter(str(err), param_hint="'--photos'") from None
+        t = res["total"]
+        click.echo(f"{t['found']} of {t['persons']} people found, {t['false_boxes']} false boxes (score ≥ "
+                   f"{threshold}) on {len(res['photos'])} photographs; written {out}/")
+
     @bench_group.command("perception")
     @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSON file to write.")
     @click.option("--frames", type=Bounded(5, 10_000, integer=True), default=40, show_default=True,

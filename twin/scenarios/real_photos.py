@@ -128,3 +128,49 @@ def evaluate(detect, photos: list[Photo], threshold: float = 0.3) -> dict:
             tot[k] += r[k]
     tot["share_found"] = tot["found"] / tot["persons"] if tot["persons"] else None
     return {"threshold": threshold, "iou_min": 0.5, "photos": per, "total": tot}
+
+
+def run_real_photo_eval(detector, out: Path, photos_dir: Path | None = None, threshold: float = 0.3,
+                        detector_path: Path | None = None) -> dict:
+    """Evaluate a :class:`perception.detector.PersonDetector` on the bundled photographs (and those of
+    ``photos_dir``) and write ``results.json`` and ``detections.png`` into ``out`` (atomically)."""
+    import hashlib
+
+    from twin.artifacts import atomic_output_dir, write_json
+    photos = bundled_photos()
+    bad = 0
+    if photos_dir is not None:
+        extra, bad = folder_photos(photos_dir)
+        if not extra:
+            raise ValueError(f"{photos_dir}: no images/*.jpg|png found")
+        photos += extra
+    if not photos:
+        raise ValueError("no photographs: none bundled in the installed packages and no --photos folder")
+
+    def detect(rgb):
+        return [(d.xyxy, d.score) for d in detector.detect(rgb)]
+
+    res = evaluate(detect, photos, threshold)
+    res["malformed_label_lines"] = bad
+    if detector_path is not None:
+        res["detector"] = {"path": str(detector_path),
+                           "sha256": hashlib.sha256(Path(detector_path).read_bytes()).hexdigest()}
+    with atomic_output_dir(out) as tmp:
+        write_json(tmp / "results.json", res)
+        tiles = []
+        for ph in photos[:12]:
+            bgr = cv2.imread(str(ph.path))
+            if bgr is None:
+                continue
+            for b in ph.persons:
+                cv2.rectangle(bgr, (int(b[0]), int(b[1])), (int(b[2]), int(b[3])), (0, 200, 0), 3)
+            for box, s in detect(np.ascontiguousarray(bgr[:, :, ::-1])):
+                if s >= threshold:
+                    cv2.rectangle(bgr, (int(box[0]), int(box[1])), (int(box[2]), int(box[3])), (0, 0, 255), 3)
+                    cv2.putText(bgr, f"{s:.2f}", (int(box[0]), int(box[1]) + 30), cv2.FONT_HERSHEY_SIMPLEX, 1.0,
+                                (0, 0, 255), 2)
+            scale = 360.0 / bgr.shape[0]
+            tiles.append(cv2.resize(bgr, (int(bgr.shape[1] * scale), 360)))
+        if tiles:
+            cv2.imwrite(str(tmp / "detections.png"), np.concatenate(tiles, axis=1))
+    return res

@@ -1,0 +1,59 @@
+"""Real-photo check of a person detector (``twin eval-real-photos``)."""
+import json
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from twin.cli import main
+from twin.scenarios.real_photos import bundled_photos, folder_photos, score_photo
+
+
+def test_matching_is_one_to_one_and_counts_false_boxes():
+    persons = [(0, 0, 10, 20), (30, 0, 40, 20)]
+    dets = [(np.array([0, 0, 10, 19]), 0.9), (np.array([1, 0, 11, 20]), 0.8),   # two on the first person
+            (np.array([31, 1, 40, 20]), 0.5), (np.array([60, 0, 70, 20]), 0.7), (np.array([30, 0, 40, 20]), 0.1)]
+    r = score_photo(dets, persons, threshold=0.3)
+    assert r["found"] == 2 and r["false_boxes"] == 2  # the duplicate and the one on nothing
+    assert r["scores"] == [0.9, 0.5]
+    assert score_photo([], persons)["found"] == 0
+
+
+def test_bundled_photos_have_boxes_inside_their_images():
+    photos = bundled_photos()
+    assert {p.name for p in photos} >= {"bus", "zidane"}  # ultralytics is a dependency
+    for p in photos:
+        h, w = cv2.imread(str(p.path)).shape[:2]
+        for b in p.persons:
+            assert 0 <= b[0] < b[2] <= w and 0 <= b[1] < b[3] <= h
+
+
+def test_user_folder_reader_counts_malformed_lines(tmp_path):
+    (tmp_path / "images").mkdir()
+    (tmp_path / "labels").mkdir()
+    cv2.imwrite(str(tmp_path / "images" / "a.png"), np.zeros((100, 200, 3), np.uint8))
+    (tmp_path / "images" / "broken.jpg").write_bytes(b"not an image")
+    (tmp_path / "labels" / "a.txt").write_text("0 0.5 0.5 0.2 0.4\n2 0.1 0.1 0.1 0.1\ngarbage\n0 0.5 nan 0.1 0.1\n0 1 1")
+    photos, bad = folder_photos(tmp_path)
+    assert [p.name for p in photos] == ["a"] and bad == 4
+    assert np.allclose(photos[0].persons, [(80.0, 30.0, 120.0, 70.0)])
+
+
+@pytest.mark.parametrize("args, name", [(["--imgsz", "100"], "--imgsz"), (["--threshold", "0"], "--threshold"),
+                                        (["--detector", "nope.pt"], "--detector")])
+def test_bad_options_exit_2_and_write_nothing(tmp_path, args, name):
+    out = tmp_path / "o"
+    res = CliRunner().invoke(main, ["eval-real-photos", "--out", str(out), *args])
+    assert res.exit_code == 2 and name in res.output
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_eval_real_photos_runs_the_shipped_detector(tmp_path):
+    out = tmp_path / "rp"
+    res = CliRunner().invoke(main, ["eval-real-photos", "--out", str(out)], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    d = json.loads((out / "results.json").read_text())
+    assert d["total"]["persons"] >= 6 and {p["photo"] for p in d["photos"]} >= {"bus", "zidane"}
+    assert (out / "detections.png").is_file()
