@@ -10,7 +10,9 @@ Layout of ``--out DIR``::
 
 Randomised per frame (all from ``numpy.random.default_rng([seed, frame])``, so a frame depends only on
 the seed and its index): scene variant (straight road, or curved with R ∈ {150, 300, −200} m; day, dusk
-or night lighting; asphalt shade), the car's place on the road, camera height (±5 cm) and pitch
+or night lighting; asphalt shade; the street dressing seeded from the variant's road), the car's place
+on the road (the street lights follow it), the sun's azimuth and elevation
+(:func:`~twin.scene.lighting.lighting_variant`), camera height (±5 cm) and pitch
 (±0.03 rad), 0–3 pedestrians (10 % of frames have none; adults and children, heights ×0.9–1.1,
 clothes and skin colours, standing or walking with any gait phase, heading, range 3–40 m from the
 camera and lateral position from the far sidewalk to the near one), parked cars, poles and signs.
@@ -30,9 +32,11 @@ import numpy as np
 
 from twin.artifacts import atomic_output_dir, write_json
 from twin.scene.compose import CameraRig, SceneSpec
+from twin.scene.lighting import lighting as lighting_preset, lighting_variant
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
 from twin.scene.props import PropSpec
 from twin.scene.road import RoadSpec, sidewalk_centre_lateral_m
+from twin.scene.street import aim_street_lights, street_layout
 from twin.sensors.camera import Camera
 from twin.sensors.ground_truth import pedestrian_labels
 from twin.sim import Twin, TwinConfig
@@ -79,14 +83,17 @@ class _Variant:
                       + [PropSpec("pole")] * N_POLES + [PropSpec("sign")] * N_SIGNS)
         rig = CameraRig(width_px=cfg.width_px, height_px=cfg.height_px)
         self.road = road
-        self.twin = Twin(TwinConfig(scene=SceneSpec(road=road, pedestrians=peds, props=props, lighting=lighting,
-                                                     camera=rig)))
+        self.lighting = lighting
+        spec = SceneSpec(road=road, pedestrians=peds, props=props, lighting=lighting, camera=rig)
+        self.twin = Twin(TwinConfig(scene=spec))
+        self.street = street_layout(road, spec.street)
         self.camera = Camera(self.twin.model, self.twin.data, cfg.width_px, cfg.height_px,
                              self.twin.pedestrians.geom_owner)
         m = self.twin.model
         self.road_material = m.material("road_surface").id
         self.cam_pos0 = m.cam_pos[self.camera.cam_id].copy()
         self.cam_quat0 = m.cam_quat[self.camera.cam_id].copy()
+        self.sun = m.light("sun").id
 
 
 def _randomise(v: _Variant, rng: np.random.Generator, cfg: DatasetConfig) -> None:
@@ -139,6 +146,9 @@ def _randomise(v: _Variant, rng: np.random.Generator, cfg: DatasetConfig) -> Non
                                                                    road.edges["left_kerb"] + 0.4]))
         px, py, ph = road.point(s, lat)
         tw.props.place(j, float(px), float(py), float(ph))
+    # street lights under the lamps ahead of this frame's car; the sun at a random azimuth and elevation
+    aim_street_lights(m, v.street, s_car, lights_on=lighting_preset(v.lighting).headlights)
+    m.light_dir[v.sun] = lighting_variant(v.lighting, rng).sun_dir
     peds.update(0.0)
 
 

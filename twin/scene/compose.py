@@ -15,6 +15,7 @@ from twin.scene.props import PropSpec, add_prop
 from twin.scene.road import RoadSpec, add_road, grass_png
 from twin.scene.sky import SKY_LAYOUT, sky_horizon_rgb, sky_png
 from twin.scene.street import StreetSpec, add_street
+from twin.scene.street_textures import texture_seed
 from twin.validation import check_ranges
 
 ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
@@ -171,11 +172,11 @@ def build_arena(spec: SceneSpec) -> mjcf.RootElement:
     getattr(root.visual, "global").offheight = max(480, spec.camera.height_px)
     if light.fog_rgba is not None:
         root.visual.rgba.fog = light.fog_rgba
-    street_seed = spec.street.resolved_seed(spec.road)
-    root.asset.add("texture", name="sky", type="skybox", file=mjcf.Asset(sky_png(spec.lighting, street_seed), ".png"),
+    tex_seed = texture_seed(spec.street.resolved_seed(spec.road))
+    root.asset.add("texture", name="sky", type="skybox", file=mjcf.Asset(sky_png(spec.lighting, tex_seed), ".png"),
                    gridsize=[3, 4], gridlayout=SKY_LAYOUT)
     root.visual.rgba.haze = [*sky_horizon_rgb(spec.lighting), 1.0]
-    root.asset.add("texture", name="grass", type="2d", file=mjcf.Asset(grass_png(street_seed % 4), ".png"))
+    root.asset.add("texture", name="grass", type="2d", file=mjcf.Asset(grass_png(tex_seed), ".png"))
     root.asset.add("material", name="grass", texture="grass", texrepeat=[150, 150], specular=0.02)
     sun_on = any(light.sun_diffuse)
     sun_dir = light.sun_dir if spec.sun_dir is None else tuple(float(c) for c in spec.sun_dir)

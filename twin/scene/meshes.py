@@ -57,6 +57,18 @@ def _frame(axis) -> np.ndarray:
     return np.stack([x, np.cross(z, x), z], axis=1)
 
 
+# corners (unit half sizes) of each box face, counter-clockwise seen from outside, starting bottom-left
+_BOX_CORNERS = {
+    "X": ((1, -1, -1), (1, 1, -1), (1, 1, 1), (1, -1, 1)),
+    "x": ((-1, 1, -1), (-1, -1, -1), (-1, -1, 1), (-1, 1, 1)),
+    "Y": ((1, 1, -1), (-1, 1, -1), (-1, 1, 1), (1, 1, 1)),
+    "y": ((-1, -1, -1), (1, -1, -1), (1, -1, 1), (-1, -1, 1)),
+    "Z": ((-1, -1, 1), (1, -1, 1), (1, 1, 1), (-1, 1, 1)),
+    "z": ((-1, 1, -1), (1, 1, -1), (1, -1, -1), (-1, -1, -1)),
+}
+_BOX_NORMALS = {"X": (1, 0, 0), "x": (-1, 0, 0), "Y": (0, 1, 0), "y": (0, -1, 0), "Z": (0, 0, 1), "z": (0, 0, -1)}
+
+
 class MeshBuilder:
     """Accumulates triangles with per-vertex normals and texture coordinates (flat or smooth)."""
 
@@ -111,22 +123,17 @@ class MeshBuilder:
         """
         c = np.asarray(centre, float)
         r = np.eye(3) if rot is None else np.asarray(rot, float)
-        hx, hy, hz = half
-
-        def w(x, y, z):
-            return c + r @ np.array([x, y, z], float)
-
-        corners = {
-            "X": ((hx, -hy, -hz), (hx, hy, -hz), (hx, hy, hz), (hx, -hy, hz)),
-            "x": ((-hx, hy, -hz), (-hx, -hy, -hz), (-hx, -hy, hz), (-hx, hy, hz)),
-            "Y": ((hx, hy, -hz), (-hx, hy, -hz), (-hx, hy, hz), (hx, hy, hz)),
-            "y": ((-hx, -hy, -hz), (hx, -hy, -hz), (hx, -hy, hz), (-hx, -hy, hz)),
-            "Z": ((-hx, -hy, hz), (hx, -hy, hz), (hx, hy, hz), (-hx, hy, hz)),
-            "z": ((-hx, hy, -hz), (hx, hy, -hz), (hx, -hy, -hz), (-hx, -hy, -hz)),
-        }
+        h = np.asarray(half, float)
+        loc = np.array([_BOX_CORNERS[f] for f in faces], float).reshape(-1, 3) * h
+        verts = c + loc @ r.T
+        norms = np.repeat(np.array([_BOX_NORMALS[f] for f in faces], float) @ r.T, 4, axis=0)
+        uvs = []
         for f in faces:
-            rect = uv[f] if isinstance(uv, dict) else uv
-            self.quad(*(w(*p) for p in corners[f]), uv=rect)
+            q = uv[f] if isinstance(uv, dict) else uv
+            uvs += [(q.u0, q.v1), (q.u1, q.v1), (q.u1, q.v0), (q.u0, q.v0)]
+        k = 4 * np.arange(len(faces))[:, None]
+        tri = np.concatenate([k + [0, 1, 2], k + [0, 2, 3]])
+        self.add(verts, norms, uvs, tri)
 
     def frustum(self, base, r_bottom_m: float, r_top_m: float, height_m: float, sides: int = 8,
                 axis=(0.0, 0.0, 1.0), uv: UVRect = WHOLE, cap_uv: UVRect | None = None, caps: str = "top") -> None:
@@ -171,7 +178,8 @@ class MeshBuilder:
         unit = np.stack([np.sin(T) * np.cos(P), np.sin(T) * np.sin(P), np.cos(T)], axis=-1).reshape(-1, 3)
         verts = c + (unit * rad) @ r.T
         norms = (unit / rad) @ r.T
-        uvs = [uv.at(float(p) / (2.0 * math.pi), float(t) / math.pi) for t, p in zip(T.ravel(), P.ravel())]
+        uvs = np.stack([uv.u0 + P.ravel() / (2.0 * math.pi) * (uv.u1 - uv.u0),
+                        uv.v0 + T.ravel() / math.pi * (uv.v1 - uv.v0)], axis=1)
         i, j = np.meshgrid(np.arange(stacks), np.arange(slices), indexing="ij")
         a = (i * (slices + 1) + j).ravel()
         b, cc, d = a + slices + 1, a + slices + 2, a + 1
@@ -185,13 +193,34 @@ class MeshBuilder:
         return (np.concatenate(self._v), np.concatenate(self._n), np.concatenate(self._t),
                 np.concatenate(self._f))
 
+    def add_asset(self, root, name: str) -> None:
+        """Add the mesh to ``root`` as mesh asset ``name`` (binary, see :func:`add_mesh_asset`)."""
+        add_mesh_asset(root, name, *self.arrays())
+
     def add_to(self, root, parent, name: str, material: str, group: int, **geom_attrs) -> None:
         """Add the mesh as asset ``name`` and a visual-only geom ``name`` (contype/conaffinity 0) to ``parent``."""
-        v, n, t, f = self.arrays()
-        root.asset.add("mesh", name=name, vertex=np.round(v, 4).ravel(), normal=np.round(n, 4).ravel(),
-                       texcoord=np.round(t, 5).ravel(), face=f.ravel(), inertia="shell")
+        self.add_asset(root, name)
         parent.add("geom", name=name, type="mesh", mesh=name, material=material, contype=0, conaffinity=0,
                    group=group, **geom_attrs)
+
+
+def msh_bytes(verts, normals, texcoords, faces) -> bytes:
+    """A mesh in MuJoCo's binary MSH format (int32 counts, float32 positions/normals/texcoords, int32
+    faces); ``normals``/``texcoords`` may be None."""
+    v = np.asarray(verts, np.float32).reshape(-1, 3)
+    n = np.zeros((0, 3), np.float32) if normals is None else np.asarray(normals, np.float32).reshape(-1, 3)
+    t = np.zeros((0, 2), np.float32) if texcoords is None else np.asarray(texcoords, np.float32).reshape(-1, 2)
+    f = np.asarray(faces, np.int32).reshape(-1, 3)
+    head = np.array([len(v), len(n), len(t), len(f)], np.int32)
+    return head.tobytes() + v.tobytes() + n.tobytes() + t.tobytes() + f.tobytes()
+
+
+def add_mesh_asset(root, name: str, verts, normals, texcoords, faces) -> None:
+    """Add a mesh asset from arrays as a binary MSH file (written as XML numbers, a 10 000-vertex mesh
+    took ≈ 0.2 s to serialise in ``dm_control``; the binary file takes milliseconds)."""
+    from dm_control import mjcf
+    root.asset.add("mesh", name=name, file=mjcf.Asset(msh_bytes(verts, normals, texcoords, faces), ".msh"),
+                   inertia="shell")
 
 
 def ear_clip(poly: np.ndarray) -> np.ndarray:
@@ -229,4 +258,4 @@ def ear_clip(poly: np.ndarray) -> np.ndarray:
     return np.array(tris, np.int64)
 
 
-__all__ = ["UVRect", "WHOLE", "MeshBuilder", "rot_z", "ear_clip"]
+__all__ = ["UVRect", "WHOLE", "MeshBuilder", "rot_z", "ear_clip", "msh_bytes", "add_mesh_asset"]

@@ -229,10 +229,7 @@ def _ensure_car_assets(root: mjcf.RootElement, kind: str) -> None:
         root.asset.add("material", name="car_trim", texture="car_trim", specular=0.3, shininess=0.4)
     if root.find("mesh", f"{kind}_body") is None:
         for part, mb in _car_meshes(kind).items():
-            v, nrm, t, f = mb.arrays()
-            root.asset.add("mesh", name=f"{kind}_{part}", vertex=np.round(v, 4).ravel(),
-                           normal=np.round(nrm, 4).ravel(), texcoord=np.round(t, 5).ravel(), face=f.ravel(),
-                           inertia="shell")
+            mb.add_asset(root, f"{kind}_{part}")
 
 
 def add_prop(worldbody, name: str, spec: PropSpec) -> None:

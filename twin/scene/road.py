@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 from dm_control import mjcf
 
+from twin.scene.meshes import add_mesh_asset
 from twin.validation import check_ranges
 
 ROAD_GROUP = 1
@@ -379,8 +380,7 @@ def _strip_mesh(spec: RoadSpec, lat_lo: float, lat_hi: float, z_lo: float, z_hi:
 
 
 def _add_mesh(root, name, material, verts, tcs, faces, z_offset=0.0):
-    root.asset.add("mesh", name=name, vertex=verts.ravel(), texcoord=tcs.ravel(), face=faces.ravel(),
-                   inertia="shell")
+    add_mesh_asset(root, name, verts, None, tcs, faces)
     root.worldbody.add("geom", name=name, type="mesh", mesh=name, material=material, contype=0, conaffinity=0,
                        group=ROAD_GROUP, pos=[0, 0, z_offset])
 

@@ -21,9 +21,9 @@ import numpy as np
 
 SKY_LAYOUT = ".U..LFRB.D.."
 """Grid layout of the skybox image (MuJoCo ``gridlayout``; ``gridsize`` is 3 × 4)."""
-SKY_FACE_PX = 384
-"""Side of one skybox face, px (90° across: 0.23° per pixel; the camera's pixels are 0.12°, but the sky
-is smooth and the faces above and below are hardly seen — assumed good enough)."""
+SKY_FACE_PX = 256
+"""Side of one skybox face, px (90° across: 0.35° per pixel; the camera's pixels are 0.12°, but the sky
+is smooth and filtered — assumed good enough, and a third of the painting time of 384 px)."""
 CLOUD_LAYER_M = 1500.0
 """Height of the painted cloud layer above the camera, m (assumed: low cumulus)."""
 
@@ -41,7 +41,7 @@ _SKY_STYLE = {
 
 def _face_dirs(face: str, n: int) -> np.ndarray:
     """Unit world directions (n×n×3) of the pixels of skybox face ``face``."""
-    a = 2.0 * (np.arange(n) + 0.5) / n - 1.0
+    a = (2.0 * (np.arange(n) + 0.5) / n - 1.0).astype(np.float32)
     A, B = np.meshgrid(a, a)   # A: column coordinate, B: row coordinate
     one = np.ones_like(A)
     comps = {"R": (one, A, -B), "L": (-one, -A, -B), "B": (-A, one, -B), "F": (A, -one, -B),
@@ -96,7 +96,10 @@ def paint_sky(preset: str, seed: int, face_px: int = SKY_FACE_PX) -> np.ndarray:
         if face == ".":
             continue
         r0, c0 = divmod(k, 4)
-        d = _face_dirs(face, face_px)
+        if face == "D":   # straight down: hidden by the ground, plain haze
+            img[r0 * face_px:(r0 + 1) * face_px, c0 * face_px:(c0 + 1) * face_px] = st["ground"].astype(np.uint8)
+            continue
+        d = _face_dirs(face, face_px).astype(np.float32)
         elev = np.arcsin(np.clip(d[..., 2], -1.0, 1.0))
         az = np.arctan2(d[..., 1], d[..., 0])
         # gradient: horizon → zenith, fastest over the first ~25°

@@ -39,7 +39,7 @@ from scipy.spatial import cKDTree
 
 from twin.scene.meshes import MeshBuilder, UVRect, rot_z
 from twin.scene.road import ROAD_GROUP, RoadSpec
-from twin.scene.street_textures import FacadeDesign, street_atlas, facade_designs
+from twin.scene.street_textures import FacadeDesign, facade_designs, street_atlas, texture_seed
 from twin.validation import check_ranges
 
 STREET_PREFIX = "street_"
@@ -151,13 +151,22 @@ class Item:
         loc = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
         return np.asarray(self.centre_xy) + loc @ r.T
 
-    def samples(self, step_m: float = 0.5) -> np.ndarray:
-        """World (x, y) points covering the footprint (edges included) at most ``step_m`` apart."""
+    def samples(self, edge_step_m: float = 0.4, inside_step_m: float = 2.0) -> np.ndarray:
+        """World (x, y) points on the footprint's outline at most ``edge_step_m`` apart, and inside it on a
+        grid at most ``inside_step_m`` apart (a strip of road can only meet a footprint across its outline,
+        unless the road ends inside it: the grid catches that)."""
         hx, hy = self.half_m
-        nx, ny = max(2, int(math.ceil(2 * hx / step_m)) + 1), max(2, int(math.ceil(2 * hy / step_m)) + 1)
-        gx, gy = np.meshgrid(np.linspace(-hx, hx, nx), np.linspace(-hy, hy, ny))
-        loc = np.stack([gx.ravel(), gy.ravel()], axis=1)
-        return np.asarray(self.centre_xy) + loc @ rot_z(self.yaw_rad)[:2, :2].T
+        pts = []
+        for step, edges_only in ((edge_step_m, True), (inside_step_m, False)):
+            nx, ny = max(2, int(math.ceil(2 * hx / step)) + 1), max(2, int(math.ceil(2 * hy / step)) + 1)
+            xs, ys = np.linspace(-hx, hx, nx), np.linspace(-hy, hy, ny)
+            if edges_only:
+                pts += [np.stack([xs, np.full(nx, -hy)], 1), np.stack([xs, np.full(nx, hy)], 1),
+                        np.stack([np.full(ny, -hx), ys], 1), np.stack([np.full(ny, hx), ys], 1)]
+            else:
+                gx, gy = np.meshgrid(xs, ys)
+                pts.append(np.stack([gx.ravel(), gy.ravel()], axis=1))
+        return np.asarray(self.centre_xy) + np.concatenate(pts) @ rot_z(self.yaw_rad)[:2, :2].T
 
 
 @dataclass(frozen=True)
@@ -219,6 +228,8 @@ class _Placer:
         self.sign = {"right": -1.0, "left": 1.0}
         self.walk_band = _Band(road, self.back["right"], self.back["left"])
         self.items: list[Item] = []
+        self._centres = np.zeros((0, 2))
+        self._radii = np.zeros(0)
 
     def item(self, kind: str, side: str, s_m: float, offset_m: float, half_m, height_m: float, **params) -> Item:
         """An item whose footprint's inner edge is ``offset_m`` beyond the sidewalk's back edge at ``s_m``."""
@@ -228,17 +239,23 @@ class _Placer:
                     float(height_m), params)
 
     def fits(self, it: Item, gap_m: float = 0.4, against=None) -> bool:
+        """Whether ``it`` lies on the road's length, clear of the sidewalks and the road, and overlaps no
+        placed item (of the kinds ``against``, or any) grown by ``gap_m``."""
         if not (0.0 <= it.s_m <= self.road.length_m):
             return False
         if not self.walk_band.clear(it.samples(), ROAD_CLEARANCE_M):
             return False
-        reach = math.hypot(*it.half_m) + gap_m
-        for o in self.items:
-            if against is not None and o.kind not in against:
-                continue
-            if math.dist(o.centre_xy, it.centre_xy) > reach + math.hypot(*o.half_m):
-                continue
-            if _overlaps(it, o, gap_m):
+        if not self.items:
+            return True
+        centres = np.array([o.centre_xy for o in self.items]) if len(self._centres) != len(self.items) else None
+        if centres is not None:
+            self._centres = centres
+            self._radii = np.array([math.hypot(*o.half_m) for o in self.items])
+        d = np.hypot(*(self._centres - np.asarray(it.centre_xy)).T)
+        near = np.nonzero(d <= self._radii + math.hypot(*it.half_m) + gap_m)[0]
+        for i in near:
+            o = self.items[int(i)]
+            if (against is None or o.kind in against) and _overlaps(it, o, gap_m):
                 return False
         return True
 
@@ -419,7 +436,7 @@ def street_layout(road: RoadSpec, street: StreetSpec) -> StreetLayout:
     p = _Placer(road)
     lamps = _place_lamps(p, street)
     _place_furniture(p, street, rng)
-    _place_buildings(p, street, rng, facade_designs(seed))
+    _place_buildings(p, street, rng, facade_designs(texture_seed(seed)))
     _place_trees(p, street, rng)
     return StreetLayout(tuple(p.items), tuple(lamps))
 
@@ -565,8 +582,7 @@ def add_street(root: mjcf.RootElement, road: RoadSpec, street: StreetSpec, light
     layout = street_layout(road, street)
     if not street.enabled or not layout.items:
         return layout
-    seed = street.resolved_seed(road)
-    atlas = street_atlas(seed)
+    atlas = street_atlas(texture_seed(street.resolved_seed(road)))
     reg, designs = atlas.regions, atlas.designs
     root.asset.add("texture", name=f"{STREET_PREFIX}atlas", type="2d", file=mjcf.Asset(atlas.png, ".png"))
     root.asset.add("material", name=f"{STREET_PREFIX}atlas", texture=f"{STREET_PREFIX}atlas", specular=0.08,

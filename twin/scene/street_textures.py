@@ -24,6 +24,10 @@ BLOCK_DESIGN_M = (30.0, 24.0)
 HOUSE_DESIGN_M = (13.0, 6.0)
 """Width and wall height of a house facade design, m."""
 N_BLOCK_DESIGNS, N_HOUSE_DESIGNS = 10, 8
+TEXTURE_VARIANTS = 4
+"""Distinct atlases (and skies): a scene seed ``s`` uses texture seed ``s % TEXTURE_VARIANTS``, so a
+dataset's many scene variants share a few cached atlases (painting one takes ≈ 0.3 s) while every
+seed still gets its own layout."""
 ATLAS_WIDTH_PX = 2048
 _PAD_PX = 3
 
@@ -372,4 +376,10 @@ def street_atlas(seed: int) -> Atlas:
     return Atlas(buf.tobytes(), ATLAS_WIDTH_PX, height_px, regions, tuple(new_designs))
 
 
-__all__ = ["FACADE_PX_PER_M", "FacadeDesign", "Atlas", "facade_designs", "street_atlas", "SWATCHES"]
+def texture_seed(seed: int) -> int:
+    """The texture seed of scene seed ``seed`` (see :data:`TEXTURE_VARIANTS`)."""
+    return int(seed) % TEXTURE_VARIANTS
+
+
+__all__ = ["FACADE_PX_PER_M", "FacadeDesign", "Atlas", "facade_designs", "street_atlas", "SWATCHES",
+           "TEXTURE_VARIANTS", "texture_seed"]
