@@ -13,7 +13,7 @@ from twin.scene.lighting import Lighting, lighting
 from twin.scene.pedestrian import Motion, PedestrianSpec, PedestrianTarget, add_pedestrian
 from twin.scene.props import PropSpec, add_prop
 from twin.scene.road import RoadSpec, add_road, grass_png
-from twin.scene.sky import SKY_LAYOUT, sky_horizon_rgb, sky_png
+from twin.scene.sky import SKY_LAYOUT, sky_png
 from twin.scene.street import StreetSpec, add_street
 from twin.scene.street_textures import texture_seed
 from twin.validation import check_ranges
@@ -153,7 +153,13 @@ def home_qpos() -> np.ndarray:
 def build_arena(spec: SceneSpec) -> mjcf.RootElement:
     """Scene root with options, sky, sun, ground plane, road and street dressing.
 
-    Shadows stay off.
+    Shadows stay off. Measured with ``twin bench render`` (the full ``curve`` scene with the street
+    dressing and the skinned pedestrians, 640×360, Mesa llvmpipe on this 2-core machine, no GPU; two
+    runs each): without shadows 30.0 and 30.0 fps; with the sun casting shadows
+    (``castshadow=True``) and ``visual.quality.shadowsize`` 1024: 15.8 and 13.5 fps; 2048: 11.5 and
+    11.5 fps. Shadows cost half the frame rate or more, and the render budget is ≥ 20 fps, so the sun
+    casts none and ``shadowsize`` is 0; parked cars carry a dark contact patch instead
+    (:mod:`twin.scene.props`).
     """
     light: Lighting = lighting(spec.lighting)
     root = mjcf.RootElement(model="mkz_scene")
@@ -175,7 +181,6 @@ def build_arena(spec: SceneSpec) -> mjcf.RootElement:
     tex_seed = texture_seed(spec.street.resolved_seed(spec.road))
     root.asset.add("texture", name="sky", type="skybox", file=mjcf.Asset(sky_png(spec.lighting, tex_seed), ".png"),
                    gridsize=[3, 4], gridlayout=SKY_LAYOUT)
-    root.visual.rgba.haze = [*sky_horizon_rgb(spec.lighting), 1.0]
     root.asset.add("texture", name="grass", type="2d", file=mjcf.Asset(grass_png(tex_seed), ".png"))
     root.asset.add("material", name="grass", texture="grass", texrepeat=[150, 150], specular=0.02)
     sun_on = any(light.sun_diffuse)

@@ -21,7 +21,8 @@ class Lighting:
     ambient : tuple
         Ambient light of MuJoCo's headlight (light everywhere, no direction).
     sky_top, sky_horizon : tuple
-        Skybox gradient colours.
+        Sky colours above ~35° elevation and at the horizon (the painted skybox,
+        :mod:`twin.scene.sky`, grades between them).
     headlights : bool
         Whether the car's low beams (and the street lights) are on.
     fog_rgba : tuple | None
@@ -38,10 +39,10 @@ class Lighting:
 
 
 LIGHTING: dict[str, Lighting] = {
-    "day": Lighting((0.75, 0.75, 0.72), (0.3, 0.2, -1.0), (0.42, 0.42, 0.42), (0.45, 0.62, 0.88), (0.90, 0.93, 0.98)),
-    "dusk": Lighting((0.55, 0.34, 0.20), (0.9, 0.3, -0.18), (0.16, 0.14, 0.15), (0.16, 0.18, 0.32), (0.85, 0.52, 0.34),
+    "day": Lighting((0.75, 0.75, 0.72), (0.3, 0.2, -1.0), (0.42, 0.42, 0.42), (0.27, 0.48, 0.78), (0.77, 0.84, 0.91)),
+    "dusk": Lighting((0.55, 0.34, 0.20), (0.9, 0.3, -0.18), (0.16, 0.14, 0.15), (0.16, 0.19, 0.36), (0.91, 0.58, 0.38),
                      headlights=True),
-    "night": Lighting((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.06, 0.06, 0.07), (0.01, 0.01, 0.03), (0.05, 0.05, 0.08),
+    "night": Lighting((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.06, 0.06, 0.07), (0.012, 0.016, 0.04), (0.13, 0.12, 0.13),
                       headlights=True),
 }
 """Presets by name."""

@@ -5,7 +5,8 @@ The cars are shaped like cars, from four small generated meshes per kind (shared
 kind): the painted body (a side profile with bonnet, boot and wheel arches, extruded across the width,
 plus the roof and B-pillars; coloured by the prop's ``rgb``), dark reflective glass (windscreen, rear
 glass and side windows of a tapered cabin), four wheels (tyres with a painted rim on the outer face)
-and trim (bumpers, grille, head and tail lights, number plates). Each car fits inside its
+and trim (bumpers, grille, head and tail lights, number plates, a dark contact patch on the road
+beneath it in place of a shadow). Each car fits inside its
 :data:`PROP_SIZES` box (origin at the footprint centre on the ground, x forward), like the boxes before.
 """
 from __future__ import annotations
@@ -78,7 +79,7 @@ CAR_SHAPES = {
 _TRIM_REGIONS = {"tyre": (0, 0, 32, 32), "rim": (32, 0, 96, 64), "headlight": (96, 0, 128, 16),
                  "taillight": (96, 16, 128, 32), "indicator": (96, 32, 128, 48), "plate": (128, 0, 192, 16),
                  "grille": (128, 16, 192, 48), "bumper": (192, 0, 224, 32), "glass": (224, 0, 256, 64),
-                 "sill": (0, 32, 32, 64)}
+                 "sill": (0, 32, 32, 64), "shadow": (192, 32, 224, 64)}
 """Regions (x0, y0, x1, y1 px) of the 256×64 car trim texture."""
 
 
@@ -116,6 +117,7 @@ def _trim_png() -> bytes:
     grille[::4] = (60, 62, 66)
     grille[:, ::6] = (60, 62, 66)
     fill("bumper", (38, 39, 42), 3.0)
+    fill("shadow", (12, 12, 13), 1.0)
     glass = fill("glass", (30, 36, 44), 2.0)
     glass += np.linspace(50, -8, 64)[:, None, None]   # the sky's reflection in the top of the glass
     ok, buf = cv2.imencode(".png", np.clip(img, 0, 255).astype(np.uint8)[:, :, ::-1])
@@ -217,6 +219,10 @@ def _car_meshes(kind: str) -> dict[str, MeshBuilder]:
         ra = r + 0.06                                              # dark sill between the arches
         trim.box((xf - 0.5 * c.wheelbase_m, s * (hw + 0.004), 0.335), (0.5 * c.wheelbase_m - ra, 0.004, 0.035),
                  None, _trim_uv("sill"), faces="Y" if s > 0 else "y")
+    # contact shadow: shadows are off (see twin.scene.compose.build_arena), so a dark patch on the road
+    # under the car stands in for the one a real car casts (seen between the wheels)
+    sx, sy = 0.5 * length - 0.15, 0.5 * width - 0.12
+    trim.quad((-sx, -sy, 0.006), (sx, -sy, 0.006), (sx, sy, 0.006), (-sx, sy, 0.006), _trim_uv("shadow"))
     return {"body": body, "glass": glass, "wheels": wheels, "trim": trim}
 
 

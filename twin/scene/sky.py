@@ -19,6 +19,8 @@ import functools
 import cv2
 import numpy as np
 
+from twin.scene.lighting import lighting
+
 SKY_LAYOUT = ".U..LFRB.D.."
 """Grid layout of the skybox image (MuJoCo ``gridlayout``; ``gridsize`` is 3 × 4)."""
 SKY_FACE_PX = 256
@@ -27,15 +29,16 @@ is smooth and filtered — assumed good enough, and a third of the painting time
 CLOUD_LAYER_M = 1500.0
 """Height of the painted cloud layer above the camera, m (assumed: low cumulus)."""
 
-# per preset: zenith colour (at ~30° and above), colour at the horizon, below-horizon haze, cloud colour
-# and cover (0–1), skyline colour — all 0–255 RGB, assumed to look like the named time of day
+# per preset (besides the zenith and horizon colours of twin.scene.lighting): below-horizon haze, cloud
+# colour and shade, cover (0–1), far-skyline colour, share of lit skyline windows — 0–255 RGB, assumed
+# to look like the named time of day
 _SKY_STYLE = {
-    "day": dict(zenith=(70, 122, 200), horizon=(196, 214, 232), ground=(150, 160, 160), cloud=(246, 246, 248),
-                cloud_shade=(170, 178, 192), cover=0.45, skyline=(150, 165, 182), lights=0.0),
-    "dusk": dict(zenith=(40, 48, 92), horizon=(232, 148, 96), ground=(110, 84, 78), cloud=(236, 150, 120),
-                 cloud_shade=(96, 76, 96), cover=0.35, skyline=(70, 56, 70), lights=0.15),
-    "night": dict(zenith=(3, 4, 10), horizon=(34, 30, 34), ground=(16, 15, 17), cloud=(30, 28, 32),
-                  cloud_shade=(10, 10, 16), cover=0.3, skyline=(8, 8, 11), lights=0.5),
+    "day": dict(ground=(150, 160, 160), cloud=(246, 246, 248), cloud_shade=(170, 178, 192), cover=0.45,
+                skyline=(150, 165, 182), lights=0.0),
+    "dusk": dict(ground=(110, 84, 78), cloud=(236, 150, 120), cloud_shade=(96, 76, 96), cover=0.35,
+                 skyline=(70, 56, 70), lights=0.15),
+    "night": dict(ground=(16, 15, 17), cloud=(30, 28, 32), cloud_shade=(10, 10, 16), cover=0.3,
+                  skyline=(8, 8, 11), lights=0.5),
 }
 
 
@@ -69,6 +72,9 @@ def paint_sky(preset: str, seed: int, face_px: int = SKY_FACE_PX) -> np.ndarray:
     if preset not in _SKY_STYLE:
         raise ValueError(f"sky preset={preset!r}: allowed {sorted(_SKY_STYLE)}")
     st = {k: np.array(v, np.float32) if isinstance(v, tuple) else v for k, v in _SKY_STYLE[preset].items()}
+    preset_light = lighting(preset)
+    st["zenith"] = np.array(preset_light.sky_top, np.float32) * 255.0
+    st["horizon"] = np.array(preset_light.sky_horizon, np.float32) * 255.0
     rng = np.random.default_rng([seed, 7])
     cloud_px = 1024
     clouds = _value_noise(rng, cloud_px, octaves=6, base_cells=4)
@@ -142,9 +148,4 @@ def sky_png(preset: str, seed: int) -> bytes:
     return buf.tobytes()
 
 
-def sky_horizon_rgb(preset: str) -> tuple[float, float, float]:
-    """The painted horizon colour of ``preset`` (0–1), for MuJoCo's horizon haze."""
-    return tuple(c / 255.0 for c in _SKY_STYLE[preset]["horizon"])
-
-
-__all__ = ["SKY_LAYOUT", "SKY_FACE_PX", "paint_sky", "sky_png", "sky_horizon_rgb"]
+__all__ = ["SKY_LAYOUT", "SKY_FACE_PX", "paint_sky", "sky_png"]

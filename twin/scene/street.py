@@ -51,15 +51,16 @@ OVERHEAD_CLEARANCE_M = 2.5
 """Parts whose lowest point is at least this high may reach over the sidewalk (lamp arms and heads), m."""
 MAX_STREET_LIGHTS = 4
 """Most street spot lights a scene may have: 8 fixed-function lights − headlight − sun − 2 low beams."""
-LAMP_LIGHT_RGB = (0.95, 0.82, 0.62)
+LAMP_LIGHT_RGB = (1.2, 1.02, 0.76)
 """Colour and strength of a street light (warm white, assumed: high-pressure sodium / 3000 K LED look)."""
-LAMP_ATTENUATION = (1.0, 0.0, 0.010)
+LAMP_ATTENUATION = (1.0, 0.0, 0.015)
 """OpenGL attenuation (constant, linear /m, quadratic /m²) of a street light (assumed: half strength at
-≈ 10 m from the lamp, so the pool under an 8 m lamp is bright and fades within ≈ 15 m)."""
+≈ 8 m from the lamp, so the pool under an 8 m lamp is bright and fades within ≈ 15 m)."""
 LAMP_CUTOFF_DEG = 75.0
 """Spot cut-off half angle of a street light, deg (MuJoCo limits it to 80)."""
-LAMP_EXPONENT = 2.0
-"""Spot exponent of a street light (how fast it dims off its axis; assumed)."""
+LAMP_EXPONENT = 5.0
+"""Spot exponent of a street light (how fast it dims off its axis; assumed: cos⁵ keeps the light on the
+road and sidewalk below, 11 % of it on a facade 50° off the axis)."""
 LIT_WINDOW_M = (5.0, 80.0)
 """Lamps that get a spot light lie this far ahead of the car (arc length), m, nearest first."""
 
