@@ -192,7 +192,7 @@ def build_arena(spec: SceneSpec) -> mjcf.RootElement:
                        contype=1, conaffinity=1, condim=3, friction=[0.8, 0.005, 0.0001], group=1)
     add_road(root, spec.road, fine_mesh=light.headlights)
     car_s_m, _ = spec.road.to_road(0.0, 0.0)   # the car's home pose is at the world origin
-    add_street(root, spec.road, spec.street, lights_on=light.headlights, from_s_m=car_s_m)
+    add_street(root, spec.road, spec.street, lights_on=light.headlights, from_s_m=car_s_m, night=not sun_on)
     return root
 
 

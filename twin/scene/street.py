@@ -564,7 +564,7 @@ def _build_furniture(mb: MeshBuilder, it: Item, reg) -> None:
 
 
 def add_street(root: mjcf.RootElement, road: RoadSpec, street: StreetSpec, lights_on: bool,
-               from_s_m: float) -> StreetLayout:
+               from_s_m: float, night: bool = False) -> StreetLayout:
     """Add the dressing of ``street`` beside ``road`` to ``root`` (visual only: contype/conaffinity 0,
     geom group :data:`~twin.scene.road.ROAD_GROUP`).
 
@@ -574,6 +574,8 @@ def add_street(root: mjcf.RootElement, road: RoadSpec, street: StreetSpec, light
         Dusk/night: lamp lenses glow and up to ``street.max_street_lights`` spot lights are active.
     from_s_m : float
         Arc length of the car's start; the spot lights go under the lamps nearest ahead of it.
+    night : bool
+        Buildings use the night atlas, self-lit (emission 1): dark walls, a third of the windows lit.
 
     Returns
     -------
@@ -588,6 +590,11 @@ def add_street(root: mjcf.RootElement, road: RoadSpec, street: StreetSpec, light
     root.asset.add("texture", name=f"{STREET_PREFIX}atlas", type="2d", file=mjcf.Asset(atlas.png, ".png"))
     root.asset.add("material", name=f"{STREET_PREFIX}atlas", texture=f"{STREET_PREFIX}atlas", specular=0.08,
                    shininess=0.1)
+    if night:
+        root.asset.add("texture", name=f"{STREET_PREFIX}atlas_night", type="2d",
+                       file=mjcf.Asset(atlas.night_png, ".png"))
+        root.asset.add("material", name=f"{STREET_PREFIX}buildings_night", texture=f"{STREET_PREFIX}atlas_night",
+                       emission=1.0, specular=0.08, shininess=0.1)
     root.asset.add("material", name=f"{STREET_PREFIX}lamp_glow", rgba=[1.0, 0.93, 0.78, 1.0],
                    emission=1.0 if lights_on else 0.0, specular=0.3)
     buildings, trees, furniture, glow = MeshBuilder(), MeshBuilder(), MeshBuilder(), MeshBuilder()
@@ -600,7 +607,7 @@ def add_street(root: mjcf.RootElement, road: RoadSpec, street: StreetSpec, light
             _build_lamp(furniture, glow, it, reg)
         else:
             _build_furniture(furniture, it, reg)
-    for name, mb, material in (("buildings", buildings, "atlas"), ("trees", trees, "atlas"),
+    for name, mb, material in (("buildings", buildings, "buildings_night" if night else "atlas"), ("trees", trees, "atlas"),
                                ("furniture", furniture, "atlas"), ("lamp_glow", glow, "lamp_glow")):
         if mb.n_vertices:
             mb.add_to(root, root.worldbody, f"{STREET_PREFIX}{name}", f"{STREET_PREFIX}{material}", ROAD_GROUP)

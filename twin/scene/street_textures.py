@@ -24,6 +24,10 @@ BLOCK_DESIGN_M = (30.0, 24.0)
 HOUSE_DESIGN_M = (13.0, 6.0)
 """Width and wall height of a house facade design, m."""
 N_BLOCK_DESIGNS, N_HOUSE_DESIGNS = 10, 8
+NIGHT_WALL_GAIN = 0.15
+"""Brightness of the night atlas' facades relative to the day's (it is drawn self-lit, as emission)."""
+NIGHT_LIT_SHARE = {"flat": 0.3, "shop": 0.6}
+"""Share of windows lit at night, of flats and of shop fronts (assumed)."""
 TEXTURE_VARIANTS = 4
 """Distinct atlases (and skies): a scene seed ``s`` uses texture seed ``s % TEXTURE_VARIANTS``, so a
 dataset's many scene variants share a few cached atlases (painting one takes ≈ 0.3 s) while every
@@ -58,9 +62,12 @@ class FacadeDesign:
 
 @dataclass(frozen=True)
 class Atlas:
-    """The painted atlas: PNG bytes, its size, named regions and the facade designs."""
+    """The painted atlas: PNG bytes (by day, and the night version: walls dimmed to
+    :data:`NIGHT_WALL_GAIN`, about a third of the windows lit), its size, named regions and the
+    facade designs."""
 
     png: bytes
+    night_png: bytes
     width_px: int
     height_px: int
     regions: dict
@@ -100,13 +107,15 @@ def _rect(img, x0, y0, x1, y1, col):
     return slice(c, d), slice(a, b)
 
 
-def _window(img, rng, x0, y0, x1, y1, frame, curtain_p=0.3, lit=False):
-    """A framed window (pixel rect, y down) with sky-reflecting glass and sometimes curtains."""
+def _window(img, rng, panes, x0, y0, x1, y1, frame, curtain_p=0.3, shop=False):
+    """A framed window (pixel rect, y down) with sky-reflecting glass and sometimes curtains; its glass
+    rect goes to ``panes`` (with ``shop``) for the night atlas."""
     _rect(img, x0 - 1, y0 - 1, x1 + 1, y1 + 1, frame)
     rows, cols = _rect(img, x0, y0, x1, y1, 0)
     hh = rows.stop - rows.start
     if hh <= 0 or cols.stop <= cols.start:
         return
+    panes.append((rows, cols, shop))
     t = np.linspace(0.0, 1.0, hh)[:, None, None]
     top = np.array([120, 138, 156], np.float32) * rng.uniform(0.8, 1.15)
     bottom = np.array([38, 46, 56], np.float32) * rng.uniform(0.8, 1.2)
@@ -135,7 +144,7 @@ def _wall(rng, h, w, base, brick: bool, siding: bool, ppm):
     return img
 
 
-def _paint_block(d: FacadeDesign, rng, ppm) -> np.ndarray:
+def _paint_block(d: FacadeDesign, rng, ppm, panes: list) -> np.ndarray:
     w, h = int(round(d.width_m * ppm)), int(round(d.height_m * ppm))
     base = _WALLS[int(rng.integers(len(_WALLS)))]
     brick = base in _WALLS[:2] or base == _WALLS[-1]
@@ -157,7 +166,7 @@ def _paint_block(d: FacadeDesign, rng, ppm) -> np.ndarray:
             _rect(img, 0, y_of(z) - 1, w, y_of(z) + 1, np.array(base, np.float32) * 0.82)
         for i in range(n_bays):
             cx = (i + 0.5) * d.bay_m * ppm
-            _window(img, rng, cx - 0.5 * win_w * ppm, y_of(z + sill + win_h), cx + 0.5 * win_w * ppm,
+            _window(img, rng, panes, cx - 0.5 * win_w * ppm, y_of(z + sill + win_h), cx + 0.5 * win_w * ppm,
                     y_of(z + sill), frame)
         z += d.floor_m
     # ground floor: shops (glass, sign band, door) or flats (door and windows)
@@ -175,9 +184,10 @@ def _paint_block(d: FacadeDesign, rng, ppm) -> np.ndarray:
             x0, x1 = i * d.bay_m * ppm + 0.25 * ppm, (i + 1) * d.bay_m * ppm - 0.25 * ppm
             if i == door_bay:
                 _rect(img, x0 + 0.6 * ppm, y_of(2.3), x1 - 0.6 * ppm, y_of(0.0), (40, 36, 34))
-                _window(img, rng, x0 + 0.7 * ppm, y_of(2.2), x1 - 0.7 * ppm, y_of(0.05), shop_frame, curtain_p=0.0)
+                _window(img, rng, panes, x0 + 0.7 * ppm, y_of(2.2), x1 - 0.7 * ppm, y_of(0.05), shop_frame,
+                        curtain_p=0.0, shop=True)
             else:
-                _window(img, rng, x0, y_of(g - 1.15), x1, y_of(0.45), shop_frame, curtain_p=0.15)
+                _window(img, rng, panes, x0, y_of(g - 1.15), x1, y_of(0.45), shop_frame, curtain_p=0.15, shop=True)
     else:
         door_bay = int(rng.integers(max(1, n_bays)))
         door = [(90, 50, 30), (40, 50, 70), (30, 30, 30), (120, 30, 30)][int(rng.integers(4))]
@@ -187,11 +197,11 @@ def _paint_block(d: FacadeDesign, rng, ppm) -> np.ndarray:
                 _rect(img, cx - 0.55 * ppm - 2, y_of(2.35), cx + 0.55 * ppm + 2, y_of(0.0), frame)
                 _rect(img, cx - 0.55 * ppm, y_of(2.25), cx + 0.55 * ppm, y_of(0.0), door)
             else:
-                _window(img, rng, cx - 0.5 * win_w * ppm, y_of(1.0 + win_h), cx + 0.5 * win_w * ppm, y_of(1.0), frame)
+                _window(img, rng, panes, cx - 0.5 * win_w * ppm, y_of(1.0 + win_h), cx + 0.5 * win_w * ppm, y_of(1.0), frame)
     return img
 
 
-def _paint_house(d: FacadeDesign, rng, ppm) -> np.ndarray:
+def _paint_house(d: FacadeDesign, rng, ppm, panes: list) -> np.ndarray:
     w, h = int(round(d.width_m * ppm)), int(round(d.height_m * ppm))
     base = [(232, 228, 214), (200, 210, 214), (214, 196, 160), (150, 72, 56), (176, 190, 170), (240, 240, 236),
             (190, 170, 140), (120, 130, 140)][int(rng.integers(8))]
@@ -222,7 +232,7 @@ def _paint_house(d: FacadeDesign, rng, ppm) -> np.ndarray:
                 continue
             x0, x1 = cx - 0.55 * ppm, cx + 0.55 * ppm
             y0, y1 = y_of(z + 2.2), y_of(z + 0.9)
-            _window(img, rng, x0, y0, x1, y1, frame, curtain_p=0.5)
+            _window(img, rng, panes, x0, y0, x1, y1, frame, curtain_p=0.5)
             if shutters:
                 _rect(img, x0 - 0.45 * ppm, y0, x0 - 1, y1, shutter)
                 _rect(img, x1 + 1, y0, x1 + 0.45 * ppm, y1, shutter)
@@ -354,11 +364,14 @@ def street_atlas(seed: int) -> Atlas:
     atlas = np.full((height_px, ATLAS_WIDTH_PX, 3), 128.0, np.float32)
     regions = {}
     new_designs = []
+    lit = []   # (rows, cols, shop) of every window pane, in atlas pixels
     for name, w, h in items:
         x, y = places[name]
         if name.startswith("facade_"):
             d = designs[int(name.split("_")[1])]
-            img = _paint_block(d, rng, ppm) if d.kind == "block" else _paint_house(d, rng, ppm)
+            panes: list = []
+            img = (_paint_block if d.kind == "block" else _paint_house)(d, rng, ppm, panes)
+            lit += [(slice(r.start + y, r.stop + y), slice(c.start + x, c.stop + x), shop) for r, c, shop in panes]
         else:
             img = _swatch(name, rng, w, h)
         # pad by repeating the edge pixels so mip-maps do not bleed neighbours in
@@ -369,11 +382,20 @@ def street_atlas(seed: int) -> Atlas:
         regions[name] = rect
         if name.startswith("facade_"):
             new_designs.append(FacadeDesign(**{**d.__dict__, "rect": rect}))
-    rgb = np.clip(atlas, 0, 255).astype(np.uint8)
-    ok, buf = cv2.imencode(".png", rgb[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    night = atlas * NIGHT_WALL_GAIN
+    for rows, cols, shop in lit:
+        if rng.random() < NIGHT_LIT_SHARE["shop" if shop else "flat"]:
+            warm = np.array([235.0, 196.0, 128.0]) * rng.uniform(0.55, 1.0)
+            hh = rows.stop - rows.start
+            night[rows, cols] = warm * np.linspace(0.8, 1.0, hh)[:, None, None]   # ceiling light: brighter below
+    return Atlas(_encode(atlas), _encode(night), ATLAS_WIDTH_PX, height_px, regions, tuple(new_designs))
+
+
+def _encode(img: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", np.clip(img, 0, 255).astype(np.uint8)[:, :, ::-1], [cv2.IMWRITE_PNG_COMPRESSION, 1])
     if not ok:
         raise RuntimeError("PNG encoding of the street atlas failed")
-    return Atlas(buf.tobytes(), ATLAS_WIDTH_PX, height_px, regions, tuple(new_designs))
+    return buf.tobytes()
 
 
 def texture_seed(seed: int) -> int:
