@@ -12,7 +12,7 @@ Randomised per frame (all from ``numpy.random.default_rng([seed, frame])``, so a
 the seed and its index): scene variant (straight road, or curved with R ∈ {150, 300, −200} m; day, dusk
 or night lighting; asphalt shade; the street dressing seeded from the variant's road), the car's place
 on the road (the street lights follow it), the sun's azimuth and elevation
-(:func:`~twin.scene.lighting.lighting_variant`), camera height (±5 cm) and pitch
+(:func:`~twin.scene.lighting.lighting_variant`), the parked cars' paint, camera height (±5 cm) and pitch
 (±0.03 rad), 0–3 pedestrians (10 % of frames have none; adults and children, heights ×0.9–1.1,
 clothes and skin colours, standing or walking with any gait phase, heading, range 3–40 m from the
 camera and lateral position from the far sidewalk to the near one), parked cars, poles and signs.
@@ -34,7 +34,7 @@ from twin.artifacts import atomic_output_dir, write_json
 from twin.scene.compose import CameraRig, SceneSpec
 from twin.scene.lighting import lighting as lighting_preset, lighting_variant
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
-from twin.scene.props import PropSpec
+from twin.scene.props import PropSpec, random_car_rgb
 from twin.scene.road import RoadSpec, sidewalk_centre_lateral_m
 from twin.scene.street import aim_street_lights, street_layout
 from twin.sensors.camera import Camera
@@ -94,6 +94,7 @@ class _Variant:
         self.cam_pos0 = m.cam_pos[self.camera.cam_id].copy()
         self.cam_quat0 = m.cam_quat[self.camera.cam_id].copy()
         self.sun = m.light("sun").id
+        self.car_paint = [m.geom(f"prop_{j}_body").id for j, p in enumerate(props) if p.kind.endswith("car")]
 
 
 def _randomise(v: _Variant, rng: np.random.Generator, cfg: DatasetConfig) -> None:
@@ -149,6 +150,8 @@ def _randomise(v: _Variant, rng: np.random.Generator, cfg: DatasetConfig) -> Non
     # street lights under the lamps ahead of this frame's car; the sun at a random azimuth and elevation
     aim_street_lights(m, v.street, s_car, lights_on=lighting_preset(v.lighting).headlights)
     m.light_dir[v.sun] = lighting_variant(v.lighting, rng).sun_dir
+    for gid in v.car_paint:
+        m.geom_rgba[gid, :3] = random_car_rgb(rng)
     peds.update(0.0)
 
 

@@ -49,6 +49,19 @@ class PropSpec:
                 raise ValueError(f"prop {name}={getattr(self, name)!r}: must be finite")
 
 
+CAR_PAINTS = ((0.92, 0.92, 0.90), (0.06, 0.06, 0.07), (0.62, 0.63, 0.65), (0.35, 0.36, 0.38), (0.10, 0.18, 0.42),
+              (0.55, 0.06, 0.06), (0.75, 0.70, 0.60), (0.12, 0.28, 0.18), (0.80, 0.45, 0.10), (0.30, 0.45, 0.65))
+"""Car body colours (white, black, silver, grey, blue, red, beige, green, orange, light blue; assumed
+after the usual shares of car paint: the first four are drawn most often)."""
+CAR_PAINT_WEIGHTS = (0.22, 0.18, 0.16, 0.14, 0.08, 0.08, 0.04, 0.04, 0.03, 0.03)
+
+
+def random_car_rgb(rng) -> tuple[float, float, float]:
+    """A car body colour from :data:`CAR_PAINTS` (weighted), slightly varied."""
+    base = np.array(CAR_PAINTS[int(rng.choice(len(CAR_PAINTS), p=CAR_PAINT_WEIGHTS))])
+    return tuple(float(c) for c in np.clip(base * rng.uniform(0.9, 1.1), 0.0, 1.0))
+
+
 PROP_SIZES = {"small_car": (4.2, 1.75, 1.45), "large_car": (4.5, 1.8, 1.50), "pole": (0.2, 0.2, 5.0),
               "sign": (0.06, 0.75, 2.9)}
 """Length, width, height of each prop kind, m."""
