@@ -26,7 +26,8 @@ def _gpu_name() -> str | None:
 
 
 def bench_render(frames: int = 60, repeats: int = 3, width_px: int = 640, height_px: int = 360) -> dict:
-    """Full ``curve`` scene (road, kerbs, sidewalks, 4 walking/standing pedestrians, props), day light.
+    """Full ``curve`` scene (road, kerbs, sidewalks, street dressing, 4 walking/standing pedestrians, props),
+    day light.
 
     Ours per frame: pose the pedestrians, kinematics, camera lights, scene update, render, read pixels
     (:meth:`Camera.render_rgb`). Raw per frame: ``Renderer.update_scene`` + ``Renderer.render`` on the

@@ -14,9 +14,14 @@ whole road (a k-d tree of its centre line), so the rule holds on left and right 
 radius, including arcs that come back near the lead-in.
 
 Render cost (Mesa llvmpipe, no GPU): the dressing is four mesh geoms (``street_buildings``,
-``street_trees``, ``street_furniture``, ``street_lamp_glow``) of low-poly boxes, prisms and ellipsoids
-with one painted texture atlas (:mod:`twin.scene.street_textures`), because each extra geom costs
-≈ 35 µs per frame here and MuJoCo's own primitives are finely tessellated (see :mod:`twin.scene.meshes`).
+``street_trees``, ``street_furniture``, ``street_lamp_glow``; ≈ 3 500 triangles on a 200 m road) of
+low-poly boxes, prisms and ellipsoids with one painted texture atlas (:mod:`twin.scene.street_textures`;
+the buildings take its night version after dark), because each extra geom costs ≈ 35 µs per frame here
+and MuJoCo's own primitives are finely tessellated (see :mod:`twin.scene.meshes`). Measured on the
+``curve`` scene at 640×360 (raw ``mujoco.Renderer``, best of 12 alternating runs, 4 runs): the whole
+change (dressing, painted sky, worn road, shaped cars) costs 2.4–5.0 ms per frame in daylight; at
+night the four street spot lights add ≈ 1.2 ms each, because fixed-function lighting is computed for
+every vertex of the scene (the skinned pedestrians' included) for every light.
 
 Street lights: poles every ``lamp_spacing_m`` on one or both sides (staggered), each with a lamp head
 over the sidewalk. With the car's low beams on (dusk, night) the lamp lenses glow and
@@ -74,7 +79,8 @@ class StreetSpec:
     enabled : bool
         Whether to add any dressing (the road, sky and props are unaffected).
     seed : int | None
-        Seed of the layout and textures; None: the road's seed.
+        Seed of the layout and textures (textures repeat every
+        :data:`~twin.scene.street_textures.TEXTURE_VARIANTS` seeds); None: the road's seed.
     density : float
         Relative number of buildings, trees and furniture (0: lamps only; 1: a built-up street; ≤ 2).
     building_setback_m : tuple[float, float]
