@@ -180,6 +180,20 @@ metre of road). In daylight (a directional sun only) a flat strip shades the sam
 so the road stays one quad per 2 m there (cheaper to draw)."""
 
 
+WEAR_LAYERS = ("blotches", "tracks", "gutter", "patches", "oil", "cracks")
+"""Asphalt wear layers that are drawn (see :func:`_wear`)."""
+WEAR_CALMED = ("patches", "oil", "cracks")
+"""Wear layers kept away from the marking lines."""
+BLOTCH_DN, BLOTCH_M = 4.0, 5.0
+"""Weathering blotches: amplitude, DN, and feature size, m (measured with ``twin eval-lanes``: ±6 DN
+blotches 3 m across, or a ±3 DN mottle 0.7 m across, made bumps the lane detector took for paint —
+offset errors up to 0.07–0.15 m; these do not)."""
+PATCH_LINE_GAP_M = 0.6
+"""Least distance from a repair patch to a marking line, m."""
+WEAR_CALM_M = (0.25, 0.6)
+"""Calmed layers are absent within the first and full from the second distance off a line, m."""
+
+
 def _blob_noise(rng: np.random.Generator, h_px: int, w_px: int, cell_px: float) -> np.ndarray:
     """Smooth noise in about [−1, 1] (h×w) with features about ``cell_px`` across (up-sampled random grid)."""
     gh, gw = max(2, int(h_px / cell_px) + 2), max(2, int(w_px / cell_px) + 2)
@@ -197,61 +211,80 @@ def _wear(spec: RoadSpec, rng: np.random.Generator, h_px: int, w_px: int, px_per
     """
     e = spec.edges
     hi = e["left_kerb"]
-    wear = np.zeros((h_px, w_px), np.float32)
+    layers = {}
 
     def row(lateral_m: float) -> float:
         return (hi - lateral_m) * px_per_m
 
-    # weathering blotches: ±6 DN metres across, ±3 DN finer
-    wear += 6.0 * _blob_noise(rng, h_px, w_px, 3.0 * px_per_m) + 3.0 * _blob_noise(rng, h_px, w_px, 0.7 * px_per_m)
+    # weathering blotches, metres across
+    layers["blotches"] = BLOTCH_DN * _blob_noise(rng, h_px, w_px, BLOTCH_M * px_per_m)
     # tyre-polished wheel tracks in each lane: ±0.85 m from its centre, 0.5 m wide, slightly darker
     rows = np.arange(h_px, dtype=np.float32)[:, None]
+    tracks = np.zeros((h_px, w_px), np.float32)
     for lane_centre in (0.0, spec.lane_width_m):
         for side in (-0.85, 0.85):
             d = (rows - row(lane_centre + side)) / (0.25 * px_per_m)
-            wear -= 3.0 * np.exp(-0.5 * d ** 2) * (0.7 + 0.3 * _blob_noise(rng, 1, w_px, 2 * px_per_m))
+            tracks -= 3.0 * np.exp(-0.5 * d ** 2) * (0.7 + 0.3 * _blob_noise(rng, 1, w_px, 2 * px_per_m))
+    layers["tracks"] = tracks
     # gutter: dirt along the kerbs
+    gutter = np.zeros((h_px, w_px), np.float32)
     for lateral, sign in ((e["right_kerb"], 1.0), (e["left_kerb"], -1.0)):
         d = np.clip(sign * (row(lateral) - rows) / (0.35 * px_per_m), 0.0, None)
-        wear -= 7.0 * np.exp(-d)
-    # repair patches: rectangles, newer (darker) or older (lighter) asphalt, softened edges
-    patches = np.zeros_like(wear)
+        gutter -= 7.0 * np.exp(-d)
+    layers["gutter"] = gutter
+    # repair patches: rectangles of newer (darker) or older (lighter) asphalt, softened edges, each inside
+    # one lane or the parking strip and at least PATCH_LINE_GAP_M from its lines
+    patches = np.zeros((h_px, w_px), np.float32)
+    cells = ((-0.5 * spec.lane_width_m, 0.5 * spec.lane_width_m), (e["centre_line"], e["left_edge_line"]),
+             (e["right_kerb"], e["right_edge_line"]))
     for _ in range(int(rng.integers(3, 7))):
-        pw, ph = rng.uniform(1.0, 4.5) * px_per_m, rng.uniform(0.8, 3.0) * px_per_m
-        x0, y0 = rng.uniform(0, w_px - pw), rng.uniform(0, h_px - ph)
-        shade = float(rng.choice([-15.0, -11.0, 9.0]))
-        cv2.rectangle(patches, (int(x0), int(y0)), (int(x0 + pw), int(y0 + ph)), shade, -1)
-    wear += cv2.GaussianBlur(patches, (0, 0), 1.2)
+        lo_m, hi_m = cells[int(rng.integers(len(cells)))]
+        lo_m, hi_m = lo_m + PATCH_LINE_GAP_M, hi_m - PATCH_LINE_GAP_M
+        if hi_m - lo_m < 0.5:
+            continue
+        across = rng.uniform(0.5, hi_m - lo_m)
+        lat0 = rng.uniform(lo_m, hi_m - across)
+        pw = rng.uniform(1.0, 4.5) * px_per_m
+        x0 = rng.uniform(0, w_px - pw)
+        shade = float(rng.choice([-10.0, -7.0, 6.0]))
+        cv2.rectangle(patches, (int(x0), int(row(lat0 + across))), (int(x0 + pw), int(row(lat0))), shade, -1)
+    layers["patches"] = cv2.GaussianBlur(patches, (0, 0), 3.0)
     # oil drips: dark blots along the lane centres and in the parking strip
-    oil = np.zeros_like(wear)
+    oil = np.zeros((h_px, w_px), np.float32)
     lanes = (0.0, spec.lane_width_m, e["right_kerb"] + 0.5 * spec.parking_width_m)
     for _ in range(int(rng.integers(10, 18))):
         lat = float(rng.choice(lanes)) + rng.normal(0.0, 0.25)
         c = (int(rng.uniform(0, w_px)), int(row(lat)))
         axes = (int(rng.uniform(0.15, 0.6) * px_per_m), int(rng.uniform(0.1, 0.35) * px_per_m))
         cv2.ellipse(oil, c, axes, float(rng.uniform(0, 180)), 0, 360, float(rng.uniform(-22.0, -10.0)), -1)
-    wear += cv2.GaussianBlur(oil, (0, 0), 2.0)
-    # cracks: thin dark random walks, mostly along the road, a few across
-    cracks = np.zeros_like(wear)
+    layers["oil"] = cv2.GaussianBlur(oil, (0, 0), 2.0)
+    # cracks: thin dark random walks, across the lanes, and along the road only in the parking strip
+    # (a crack running beside a line makes a narrow bright strip there, which the lane detector takes
+    # for paint; one across the road darkens a whole row of its search grid evenly)
+    cracks = np.zeros((h_px, w_px), np.float32)
+    park_rows = (row(e["right_edge_line"] - 0.8), row(e["right_kerb"] + 0.2))
     for _ in range(int(rng.integers(5, 10))):
-        along = rng.random() < 0.7
-        x, y = rng.uniform(0, w_px), rng.uniform(0, h_px)
-        ang = (0.0 if along else 0.5 * math.pi) + rng.normal(0.0, 0.3)
+        along = rng.random() < 0.4 and park_rows[1] > park_rows[0]
+        x = rng.uniform(0, w_px)
+        y = rng.uniform(*park_rows) if along else rng.uniform(0, h_px)
+        ang = (0.0 if along else 0.5 * math.pi) + rng.normal(0.0, 0.15 if along else 0.3)
         pts = []
         for _ in range(int(rng.integers(8, 30))):
             pts.append((x, y))
-            ang += rng.normal(0.0, 0.35)
+            ang += rng.normal(0.0, 0.12 if along else 0.35)
             step = rng.uniform(0.2, 0.5) * px_per_m
             x, y = x + step * math.cos(ang), y + step * math.sin(ang)
-        cv2.polylines(cracks, [np.array(pts, np.int32)], False, float(rng.uniform(-30.0, -16.0)), int(rng.integers(1, 3)), cv2.LINE_AA)
-    wear += cracks
-    # keep the asphalt next to the markings plain (measured: wear up to the lines tilted the lane
-    # detector's heading by up to 0.01 rad at dusk): full wear from 0.6 m off a line, none within 0.25 m
+        cv2.polylines(cracks, [np.array(pts, np.int32)], False, float(rng.uniform(-30.0, -16.0)),
+                      int(rng.integers(1, 3)), cv2.LINE_AA)
+    layers["cracks"] = cracks
     calm = np.ones((h_px, 1), np.float32)
     for line in (e["right_edge_line"], e["centre_line"], e["left_edge_line"]):
         dist = np.abs(rows - row(line)) / px_per_m
-        calm = np.minimum(calm, np.clip((dist - 0.25) / 0.35, 0.0, 1.0))
-    return wear * calm
+        calm = np.minimum(calm, np.clip((dist - WEAR_CALM_M[0]) / (WEAR_CALM_M[1] - WEAR_CALM_M[0]), 0.0, 1.0))
+    wear = np.zeros((h_px, w_px), np.float32)
+    for name in WEAR_LAYERS:
+        wear += layers[name] * (calm if name in WEAR_CALMED else 1.0)
+    return wear
 
 
 def _road_texture(spec: RoadSpec, px_per_m: float = 24.0) -> tuple[np.ndarray, float]:

@@ -58,14 +58,16 @@ MAX_STREET_LIGHTS = 4
 """Most street spot lights a scene may have: 8 fixed-function lights − headlight − sun − 2 low beams."""
 LAMP_LIGHT_RGB = (1.2, 1.02, 0.76)
 """Colour and strength of a street light (warm white, assumed: high-pressure sodium / 3000 K LED look)."""
-LAMP_ATTENUATION = (1.0, 0.0, 0.015)
+LAMP_ATTENUATION = (1.0, 0.0, 0.005)
 """OpenGL attenuation (constant, linear /m, quadratic /m²) of a street light (assumed: half strength at
-≈ 8 m from the lamp, so the pool under an 8 m lamp is bright and fades within ≈ 15 m)."""
+≈ 14 m from the lamp: a broad, gently fading pool)."""
 LAMP_CUTOFF_DEG = 75.0
 """Spot cut-off half angle of a street light, deg (MuJoCo limits it to 80)."""
-LAMP_EXPONENT = 5.0
-"""Spot exponent of a street light (how fast it dims off its axis; assumed: cos⁵ keeps the light on the
-road and sidewalk below, 11 % of it on a facade 50° off the axis)."""
+LAMP_EXPONENT = 2.0
+"""Spot exponent of a street light (how fast it dims off its axis). Lit per vertex on the road's 1 m
+grid, a tighter pool (cos⁵, half strength at 8 m) made a bright bump the lane detector took for paint
+at dusk (offset errors to 0.05 m against 0.017 m without street lights, ``twin eval-lanes``); cos² with
+the gentle falloff above does not."""
 LIT_WINDOW_M = (5.0, 80.0)
 """Lamps that get a spot light lie this far ahead of the car (arc length), m, nearest first."""
 
