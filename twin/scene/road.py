@@ -436,9 +436,11 @@ def add_road(root: mjcf.RootElement, spec: RoadSpec, fine_mesh: bool = False) ->
                            step_m=step_m, n_across=cells(e["left_kerb"] - e["right_kerb"])))
     paving_len_m = 8.0
     root.asset.add("texture", name="concrete", type="2d",
-                   file=mjcf.Asset(_png(_paving_texture(spec.seed, max(spec.sidewalk_width_m, 0.5), paving_len_m)), ".png"))
+                   file=mjcf.Asset(_png(_paving_texture(spec.seed, max(spec.sidewalk_width_m, 0.5), paving_len_m)),
+                                   ".png"))
     root.asset.add("material", name="sidewalk", texture="concrete", specular=0.05)
-    root.asset.add("texture", name="kerb", type="2d", file=mjcf.Asset(_png(_kerb_texture(spec.seed, paving_len_m)), ".png"))
+    root.asset.add("texture", name="kerb", type="2d",
+                   file=mjcf.Asset(_png(_kerb_texture(spec.seed, paving_len_m)), ".png"))
     root.asset.add("material", name="kerb", texture="kerb", specular=0.05)
     hk = spec.kerb_height_m
     for side, lat, sign in (("right", e["right_kerb"], -1.0), ("left", e["left_kerb"], 1.0)):

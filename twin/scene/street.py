@@ -130,7 +130,8 @@ class StreetSpec:
             ok = isinstance(v, tuple) and len(v) == 2 and all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
             if not ok or not (lo <= v[0] <= v[1] <= hi):
-                raise ValueError(f"street {name}={v!r}: allowed a (min, max) tuple with {lo:g} ≤ min ≤ max ≤ {hi:g} m")
+                raise ValueError(f"street {name}={v!r}: allowed a (min, max) tuple with "
+                                 f"{lo:g} ≤ min ≤ max ≤ {hi:g} m")
         if self.lamp_sides not in ("both", "right", "left"):
             raise ValueError(f"street lamp_sides={self.lamp_sides!r}: allowed 'both', 'right', 'left'")
 
@@ -567,7 +568,8 @@ def _build_furniture(mb: MeshBuilder, it: Item, reg) -> None:
         mat = reg[it.params["material"]]
         hx, hy = it.half_m
         mb.box(o + r @ np.array([0.0, 0.0, 0.5 * it.height_m]), (hx, hy, 0.5 * it.height_m), r,
-               {"x": mat, "X": mat, "y": mat, "Y": mat, "Z": mat if it.params["material"] == "hedge" else reg["metal_dark"]},
+               {"x": mat, "X": mat, "y": mat, "Y": mat,
+                "Z": mat if it.params["material"] == "hedge" else reg["metal_dark"]},
                faces="xXyYZ")
 
 
@@ -615,7 +617,8 @@ def add_street(root: mjcf.RootElement, road: RoadSpec, street: StreetSpec, light
             _build_lamp(furniture, glow, it, reg)
         else:
             _build_furniture(furniture, it, reg)
-    for name, mb, material in (("buildings", buildings, "buildings_night" if night else "atlas"), ("trees", trees, "atlas"),
+    for name, mb, material in (("buildings", buildings, "buildings_night" if night else "atlas"),
+                               ("trees", trees, "atlas"),
                                ("furniture", furniture, "atlas"), ("lamp_glow", glow, "lamp_glow")):
         if mb.n_vertices:
             mb.add_to(root, root.worldbody, f"{STREET_PREFIX}{name}", f"{STREET_PREFIX}{material}", ROAD_GROUP)

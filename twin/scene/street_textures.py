@@ -197,7 +197,8 @@ def _paint_block(d: FacadeDesign, rng, ppm, panes: list) -> np.ndarray:
                 _rect(img, cx - 0.55 * ppm - 2, y_of(2.35), cx + 0.55 * ppm + 2, y_of(0.0), frame)
                 _rect(img, cx - 0.55 * ppm, y_of(2.25), cx + 0.55 * ppm, y_of(0.0), door)
             else:
-                _window(img, rng, panes, cx - 0.5 * win_w * ppm, y_of(1.0 + win_h), cx + 0.5 * win_w * ppm, y_of(1.0), frame)
+                _window(img, rng, panes, cx - 0.5 * win_w * ppm, y_of(1.0 + win_h), cx + 0.5 * win_w * ppm,
+                        y_of(1.0), frame)
     return img
 
 
@@ -256,7 +257,8 @@ def _swatch(name: str, rng, w: int, h: int) -> np.ndarray:
         img[:] = (82, 68, 54)
         img += _noise(rng, h, w, 6.0) + cv2.resize(rng.normal(0, 14, (2, w)).astype(np.float32), (w, h))[:, :, None]
     elif name.startswith("roof_tiles"):
-        base = {"roof_tiles_red": (140, 64, 48), "roof_tiles_grey": (70, 72, 78), "roof_tiles_brown": (100, 76, 60)}[name]
+        base = {"roof_tiles_red": (140, 64, 48), "roof_tiles_grey": (70, 72, 78),
+                "roof_tiles_brown": (100, 76, 60)}[name]
         img[:] = base
         img += _noise(rng, h, w, 6.0)
         for y in range(0, h, 6):
@@ -315,7 +317,8 @@ def _swatch(name: str, rng, w: int, h: int) -> np.ndarray:
         img[:] = c1 * (1 - t) + c2 * t
         for _ in range(4):
             x, y = rng.uniform(0, w), rng.uniform(0, h)
-            cv2.circle(img, (int(x), int(y)), int(rng.uniform(4, w / 3)), tuple(float(c) for c in rng.uniform(0, 255, 3)), -1)
+            colour = tuple(float(c) for c in rng.uniform(0, 255, 3))
+            cv2.circle(img, (int(x), int(y)), int(rng.uniform(4, w / 3)), colour, -1)
         _rect(img, 0.1 * w, 0.75 * h, 0.9 * w, 0.85 * h, (250, 250, 250))
         img[:, :3] = img[:, -3:] = img[:3] = img[-3:] = (60, 62, 66)
     else:

@@ -112,7 +112,8 @@ def test_disabled_street_adds_nothing_and_density_scales():
 
 @pytest.mark.parametrize("kwargs,field", [
     ({"density": 3.0}, "density"), ({"density": float("nan")}, "density"),
-    ({"building_setback_m": (5.0, 2.0)}, "building_setback_m"), ({"building_setback_m": (0.1, 5.0)}, "building_setback_m"),
+    ({"building_setback_m": (5.0, 2.0)}, "building_setback_m"),
+    ({"building_setback_m": (0.1, 5.0)}, "building_setback_m"),
     ({"tree_setback_m": (0.0, 1.0)}, "tree_setback_m"), ({"furniture_setback_m": (1.0,)}, "furniture_setback_m"),
     ({"lamp_spacing_m": 2.0}, "lamp_spacing_m"), ({"lamp_sides": "top"}, "lamp_sides"),
     ({"lamp_height_m": 30.0}, "lamp_height_m"), ({"max_street_lights": 5}, "max_street_lights"),
