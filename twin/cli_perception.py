@@ -250,9 +250,10 @@ def register(main: click.Group, bench_group: click.Group) -> None:
             res = run_real_photo_eval(det, out, photos_dir=photos, threshold=threshold, detector_path=path)
         except ValueError as err:
             raise click.BadParameter(str(err), param_hint="'--photos'") from None
+        parts = [f"{k}: {t['found']}/{t['persons']} found, {t['false_boxes']} false" for k, t in res["by_size"].items()]
         t = res["total"]
         click.echo(f"{t['found']} of {t['persons']} people found, {t['false_boxes']} false boxes (score ≥ "
-                   f"{threshold}) on {len(res['photos'])} photographs; written {out}/")
+                   f"{threshold}) — " + "; ".join(parts) + f"; written {out}/")
 
     @bench_group.command("perception")
     @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="JSON file to write.")

@@ -57,3 +57,11 @@ def test_eval_real_photos_runs_the_shipped_detector(tmp_path):
     d = json.loads((out / "results.json").read_text())
     assert d["total"]["persons"] >= 6 and {p["photo"] for p in d["photos"]} >= {"bus", "zidane"}
     assert (out / "detections.png").is_file()
+
+
+def test_canvas_shrinks_the_photo_and_its_boxes_together():
+    from twin.scenarios.real_photos import on_canvas
+    img = np.zeros((1000, 500, 3), np.uint8)
+    canvas, boxes = on_canvas(img, [(100, 200, 300, 1000), (400, 0, 500, 10), (490, 0, 500, 10)], 200)
+    assert canvas.shape == (360, 640, 3)
+    assert np.allclose(boxes, [(20, 200, 60, 360), (80, 160, 100, 162)])  # the last one is off the edge

@@ -2,7 +2,9 @@
 
 Runs a person detector on real photographs with person boxes and reports, per photo, the people found
 (a detection with IoU ≥ 0.5 and score ≥ the threshold) and the false boxes (detections at or above the
-threshold that match no person). Two sources:
+threshold that match no person), each photo whole and shrunk onto a 640 × 360 frame at three sizes
+(:data:`CANVAS_HEIGHTS_PX`), since the twin-trained detector only ever saw people at the twin camera's
+pixel sizes. Two sources:
 
 * the real photographs that ship inside installed packages (no download): ultralytics' ``bus.jpg``
   (a street in Madrid: four pedestrians, two of them cut by the image border) and ``zidane.jpg`` (two
@@ -115,19 +117,50 @@ def score_photo(detections: list[tuple[np.ndarray, float]], persons, threshold: 
             "scores": best}
 
 
-def evaluate(detect, photos: list[Photo], threshold: float = 0.3) -> dict:
-    """Run ``detect(rgb) -> [(xyxy, score), …]`` on every photo; per-photo and total figures."""
-    per, tot = [], {"persons": 0, "found": 0, "false_boxes": 0}
+CANVAS_HEIGHTS_PX = (360, 240, 160)
+"""Heights the photos are also shrunk to, each pasted at the bottom left of a grey 640 × 360 frame like
+the twin camera's, so that the people come out at the pixel sizes the camera sees them at (about 5–15 m
+for the street photo's pedestrians)."""
+
+
+def on_canvas(bgr: np.ndarray, persons, height_px: int, size_px: tuple[int, int] = (640, 360)):
+    """``bgr`` shrunk to ``height_px`` rows on a grey ``size_px`` frame, and its person boxes there
+    (cut at the frame's right edge; people wholly outside it dropped)."""
+    w_c, h_c = size_px
+    h, w = bgr.shape[:2]
+    s = height_px / h
+    img = cv2.resize(bgr, (max(1, int(round(w * s))), height_px), interpolation=cv2.INTER_AREA)[:, :w_c]
+    canvas = np.full((h_c, w_c, 3), 114, np.uint8)
+    y0 = h_c - height_px
+    canvas[y0:, :img.shape[1]] = img
+    boxes = [(b[0] * s, b[1] * s + y0, min(b[2] * s, img.shape[1]), b[3] * s + y0) for b in persons
+             if b[0] * s < img.shape[1] - 4]
+    return canvas, boxes
+
+
+def evaluate(detect, photos: list[Photo], threshold: float = 0.3,
+             canvas_heights_px: tuple[int, ...] = CANVAS_HEIGHTS_PX) -> dict:
+    """Run ``detect(rgb) -> [(xyxy, score), …]`` on every photo, whole and shrunk onto a camera-sized
+    frame (:func:`on_canvas`); per-photo figures, totals per size and overall."""
+    per = []
+    sizes = ["full"] + [f"canvas_{hc}" for hc in canvas_heights_px]
+    tot = {k: {"persons": 0, "found": 0, "false_boxes": 0} for k in sizes + ["all"]}
     for ph in photos:
         bgr = cv2.imread(str(ph.path))
         if bgr is None:
             continue
-        r = score_photo(detect(np.ascontiguousarray(bgr[:, :, ::-1])), ph.persons, threshold)
-        per.append({"photo": ph.name, "kind": ph.kind, "path": str(ph.path), **r})
-        for k in tot:
-            tot[k] += r[k]
-    tot["share_found"] = tot["found"] / tot["persons"] if tot["persons"] else None
-    return {"threshold": threshold, "iou_min": 0.5, "photos": per, "total": tot}
+        variants = [("full", bgr, ph.persons)] + [(f"canvas_{hc}", *on_canvas(bgr, ph.persons, hc))
+                                                  for hc in canvas_heights_px if hc <= bgr.shape[0]]
+        for size, img, boxes in variants:
+            r = score_photo(detect(np.ascontiguousarray(img[:, :, ::-1])), boxes, threshold)
+            per.append({"photo": ph.name, "kind": ph.kind, "size": size, "path": str(ph.path), **r})
+            for key in (size, "all"):
+                for k in ("persons", "found", "false_boxes"):
+                    tot[key][k] += r[k]
+    for t in tot.values():
+        t["share_found"] = t["found"] / t["persons"] if t["persons"] else None
+    return {"threshold": threshold, "iou_min": 0.5, "canvas_heights_px": list(canvas_heights_px), "photos": per,
+            "by_size": {k: tot[k] for k in sizes}, "total": tot["all"]}
 
 
 def run_real_photo_eval(detector, out: Path, photos_dir: Path | None = None, threshold: float = 0.3,
