@@ -264,7 +264,8 @@ def test_shipped_weights_load_and_are_sane():
         boxes.append(b)
     out = est.estimate(rgb, np.array(boxes, float), cam)
     for b, z in zip(out, (8.0, 16.0)):
-        assert 0.9 < b.dims_hwl_m[0] < 2.1 and 0.2 < b.dims_hwl_m[1] < 0.7 and 0.4 < b.dims_hwl_m[2] < 0.9
+        # labels are the body mesh's standing extent now (≈ 1.80 × 0.49 × 0.30 m for an average man)
+        assert 0.9 < b.dims_hwl_m[0] < 2.1 and 0.2 < b.dims_hwl_m[1] < 0.7 and 0.15 < b.dims_hwl_m[2] < 0.9
         assert 0.6 * z < b.depth_m < 1.6 * z
         assert not b.truncated and b.residual_px < 5.0
     assert out[1].depth_m > out[0].depth_m

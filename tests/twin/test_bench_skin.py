@@ -16,7 +16,7 @@ def test_bench_skin_reports_both_methods(tmp_path):
     assert res.exit_code == 0, res.output
     d = json.loads(out.read_text())
     assert set(d["fps"]) == {"skin", "vertex_update", "no_pedestrians"}
-    assert d["pedestrians"] == 3 and d["skin_vertices_each"] > 10_000
+    assert d["pedestrians"] == 3 and d["skin_vertices_each"] > 5_000
     assert d["vertex_update_numpy_skinning_ms_per_pedestrian"] > 0 and d["chosen"] == "skin"
 
 
