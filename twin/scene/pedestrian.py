@@ -1,15 +1,16 @@
-"""Articulated pedestrians: a kinematic skeleton posed by a walking-gait model.
+"""Pedestrians: skinned human meshes on a kinematic skeleton posed by a walking-gait model.
 
 Each body segment (torso with head, upper arms, forearms, thighs, shins) is a MuJoCo *mocap* body
 placed every frame by :func:`segment_poses` — forward kinematics of a hinge skeleton (hips, knees,
-shoulders, elbows) driven by the gait phase. Mocap bodies never take part in the dynamics, so the car's
-braking cannot slow a pedestrian and the physics step pays nothing for them; their geoms are visual only
-(contype/conaffinity 0) and sit in geom group 5 so renders can isolate them.
+shoulders, elbows) driven by the gait phase. A MuJoCo ``<skin>`` (a baked MakeHuman body,
+:mod:`twin.scene.human_model`, dressed by :mod:`twin.scene.human_texture`) is bound to the segments and
+deformed by them; it sits in skin group 5 so renders can isolate it. Mocap bodies never take part in
+the dynamics, so the car's braking cannot slow a pedestrian and the physics step pays nothing for them.
 
-Sizes: the adult is the ISO 19206-2 articulated target envelope, 1.80 m tall, 0.50 m wide, 0.60 m
-deep; the child 1.154 m, 0.298 m, 0.711 m (``shared/reference/pedestrian_aeb_protocols.md``). Body
-proportions are fractions of the height (assumed, after standard anthropometric segment tables:
-hip 0.53·H, knee 0.285·H, shoulder 0.82·H). A height scale varies individuals.
+Sizes: the ISO 19206-2 target heights — adult 1.80 m, child 1.154 m — with the target envelopes
+(adult 0.50 m wide, 0.60 m deep; child 0.298 m, 0.711 m; ``shared/reference/pedestrian_aeb_protocols.md``)
+kept as the braking runs' collision footprint. Segment lengths and joint offsets are the body's own
+(its MakeHuman joints). A height scale varies individuals.
 """
 from __future__ import annotations
 
