@@ -22,6 +22,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from perception.yolo_decode import box_iou
+
 
 @dataclass(frozen=True)
 class Photo:
@@ -92,12 +94,6 @@ def folder_photos(folder: Path) -> tuple[list[Photo], int]:
     return photos, bad
 
 
-def _iou(a, b) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - ix
-    return ix / union if union > 0 else 0.0
-
-
 def score_photo(detections: list[tuple[np.ndarray, float]], persons, threshold: float = 0.3,
                 iou_min: float = 0.5) -> dict:
     """Greedy one-to-one matching (highest score first) of detections to person boxes."""
@@ -106,7 +102,7 @@ def score_photo(detections: list[tuple[np.ndarray, float]], persons, threshold: 
     best = [0.0] * len(persons)
     false = 0
     for box, s in dets:
-        ious = [(_iou(box, persons[j]), j) for j in free]
+        ious = [(float(box_iou(box, persons[j])[0, 0]), j) for j in free]
         iou, j = max(ious, default=(0.0, -1))
         if iou >= iou_min:
             free.remove(j)

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass, field
 
 import cv2
+import mujoco
 import numpy as np
 from dm_control import mjcf
 
@@ -238,23 +239,9 @@ def joint_angles(speed_mps: float, phase_rad: float) -> dict[str, tuple[float, f
             "elbow": (elbow, elbow)}
 
 
-def _quat_yaw_pitch(yaw: float, pitch: float) -> np.ndarray:
-    """Quaternion (w, x, y, z) of R_z(yaw)·R_y(pitch)."""
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
-    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    return np.array([cy * cp, -sy * sp, cy * sp, sy * cp])
-
-
 ARM_ABDUCTION_RAD = 0.10
 """How far the arms are held out from the body's sides in every pose, rad (assumed; arms pressed to
 the flanks read as a mannequin)."""
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
 def _quat_yaw_roll_pitch(yaw: float, roll: float, pitch: float) -> np.ndarray:
@@ -262,14 +249,17 @@ def _quat_yaw_roll_pitch(yaw: float, roll: float, pitch: float) -> np.ndarray:
     qz = np.array([math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)])
     qx = np.array([math.cos(0.5 * roll), math.sin(0.5 * roll), 0.0, 0.0])
     qy = np.array([math.cos(0.5 * pitch), 0.0, math.sin(0.5 * pitch), 0.0])
-    return _quat_mul(_quat_mul(qz, qx), qy)
+    qzx, out = np.zeros(4), np.zeros(4)
+    mujoco.mju_mulQuat(qzx, qz, qx)
+    mujoco.mju_mulQuat(out, qzx, qy)
+    return out
 
 
 def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``v`` rotated by the unit quaternion ``q``."""
-    qv = np.concatenate([[0.0], v])
-    conj = q * np.array([1.0, -1.0, -1.0, -1.0])
-    return _quat_mul(_quat_mul(q, qv), conj)[1:]
+    out = np.zeros(3)
+    mujoco.mju_rotVecQuat(out, np.asarray(v, float), q)
+    return out
 
 
 def default_skeleton(target: PedestrianTarget) -> Skeleton:
@@ -300,7 +290,7 @@ def segment_poses(target: PedestrianTarget, state: GaitState, height_scale: floa
     pos = np.zeros((len(SEGMENTS), 3))
     quat = np.zeros((len(SEGMENTS), 4))
     pos[0] = pelvis
-    quat[0] = _quat_yaw_pitch(state.heading_rad, 0.0)
+    quat[0] = _quat_yaw_roll_pitch(state.heading_rad, 0.0, 0.0)
     so, ho = sk.shoulder_offset, sk.hip_offset
     for i, side_sign in enumerate((1.0, -1.0)):
         # arms: shoulder → elbow → wrist, held ARM_ABDUCTION_RAD out from the body
@@ -316,9 +306,9 @@ def segment_poses(target: PedestrianTarget, state: GaitState, height_scale: floa
         hp = pelvis + ho[0] * fwd + side_sign * ho[1] * left + ho[2] * up
         th, kn = ang["hip"][i], ang["knee"][i]
         pos[5 + i] = hp
-        quat[5 + i] = _quat_yaw_pitch(state.heading_rad, -th)
+        quat[5 + i] = _quat_yaw_roll_pitch(state.heading_rad, 0.0, -th)
         pos[7 + i] = hp + sk.thigh_m * (math.sin(th) * fwd - math.cos(th) * up)
-        quat[7 + i] = _quat_yaw_pitch(state.heading_rad, -(th - kn))
+        quat[7 + i] = _quat_yaw_roll_pitch(state.heading_rad, 0.0, -(th - kn))
     return pos, quat
 
 
