@@ -13,9 +13,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from perception.camera_model import PinholeCamera
-from perception.ranging import (RangeCue, RangeErrorModel, box3d_range, fuse, ground_plane_range,
+from perception.tracking.ranging import (RangeCue, RangeErrorModel, box3d_range, fuse, ground_plane_range,
                                 height_prior_range, position_car_m)
-from perception.tracking import Detection, EgoPose, PedestrianTracker, TrackerConfig, TrackEstimate
+from perception.tracking.tracker import Detection, EgoPose, PedestrianTracker, TrackerConfig, TrackEstimate
 
 STAGES = ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms")
 """Per-frame timing keys of :class:`FrameResult`."""
@@ -60,11 +60,11 @@ class PerceptionPipeline:
     Parameters
     ----------
     detector
-        Object with ``detect(rgb) -> list[Box2D]`` (``perception.detector``).
+        Object with ``detect(rgb) -> list[Box2D]`` (``perception.detection.detector``).
     camera : PinholeCamera
         Intrinsics and the camera's pose in the car.
     box3d
-        Object with ``estimate(rgb, boxes_xyxy, camera) -> list[Box3D]`` (``perception.box3d``), or None.
+        Object with ``estimate(rgb, boxes_xyxy, camera) -> list[Box3D]`` (``perception.box3d.estimator``), or None.
     error_model : RangeErrorModel
         Constants of the cues' error models.
     tracker_config : TrackerConfig or None

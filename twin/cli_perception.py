@@ -66,7 +66,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
                            init_weights) -> None:
         """Train the YOLOv5 person detector on twin renders (defaults: the shipped weights' recipe)."""
         from perception.errors import WeightsError
-        from perception.yolo_train import DetectorTrainConfig, train_detector
+        from perception.training.yolo import DetectorTrainConfig, train_detector
         try:
             cfg = DetectorTrainConfig(model=model, epochs=epochs, imgsz=imgsz, batch=batch, seed=seed,
                                       fraction=fraction)
@@ -96,7 +96,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
         """Train the 3D-box network (dimensions + MultiBin orientation) on twin crops."""
         import json
 
-        from perception.box3d_train import train_box3d
+        from perception.training.box3d import train_box3d
         if out.suffix != ".pt":
             raise click.UsageError(f"--out {out}: must end in .pt")
         with tempfile.TemporaryDirectory(prefix="twin_train_") as tmp:
@@ -235,7 +235,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
                   help="Score from which a detection counts (found, or a false box).")
     def eval_real_photos_cmd(out, detector, photos, imgsz, threshold) -> None:
         """Does a (twin-trained) detector carry over to real photographs? People found and false boxes."""
-        from perception.detector import load_detector
+        from perception.detection.detector import load_detector
         from perception.errors import WeightsError
         from twin.scenarios.real_photos import run_real_photo_eval
         if imgsz % 32:

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from perception.pipeline import STAGES, PerceptionPipeline
-from perception.tracking import TrackerConfig
-from tests.perception.test_ranging import _camera, _project_car
+from perception.tracking.tracker import TrackerConfig
+from tests.perception.tracking.test_ranging import _camera, _project_car
 
 
 @dataclass

@@ -7,7 +7,7 @@ import pytest
 from click.testing import CliRunner
 
 from perception.pipeline import FrameResult
-from perception.tracking import EgoPose, TrackEstimate
+from perception.tracking.tracker import EgoPose, TrackEstimate
 from twin.cli import main
 from twin.sensors.camera_range import CameraRange, CameraRangeParams
 

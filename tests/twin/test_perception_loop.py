@@ -92,7 +92,7 @@ def test_eval_perception_refuses_missing_and_corrupt_weights(tmp_path):
 
 def test_shipped_weights_detect_the_rendered_pedestrian():
     from twin.scenarios.render_scenes import SceneOptions, build_script
-    from perception.yolo_decode import box_iou
+    from perception.detection.yolo_decode import box_iou
     from twin.sensors.camera import Camera
     from twin.sensors.ground_truth import pedestrian_labels
     from twin.sensors.perception import make_detector

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from perception.realism import RANGE_BINS_M, eligible, window_score
+from perception.detection.realism import RANGE_BINS_M, eligible, window_score
 from twin.cli import main
 from twin.scenarios.realism_eval import (DEFAULT_SSDLITE, RealismEvalConfig, TARGETS, check_targets, contact_sheet,
                                          load_realism_detector, pick_worst)

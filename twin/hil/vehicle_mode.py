@@ -23,7 +23,7 @@ import numpy as np
 
 from controllers.longitudinal import RangeMeasurement
 from perception.camera_model import PinholeCamera
-from perception.tracking import EgoPose
+from perception.tracking.tracker import EgoPose
 from twin.hil.bridge import DbwBridge
 from twin.hil.controller_node import BrakeTestController
 from twin.hil.errors import HilConfigError

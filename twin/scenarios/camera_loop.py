@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.tracking import EgoPose
+from perception.tracking.tracker import EgoPose
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
-from perception.yolo_decode import box_iou
+from perception.detection.yolo_decode import box_iou
 from twin.sensors.camera import Camera, add_sensor_noise
 from twin.sensors.camera_range import CameraRange, CameraRangeParams, FrameRecord
 from twin.sensors.ground_truth import pedestrian_labels

@@ -249,7 +249,7 @@ def evaluate_lanes(cfg: LaneEvalConfig, out: Path, progress: bool = False) -> di
             for lighting in cfg.lightings:
                 rows += _evaluate_one(road_name, lighting, cfg, tmp, progress)
         results = {"config": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.__dict__.items()},
-                   "method": "classical OpenCV pipeline (perception.lanes); the paper used YOLOP",
+                   "method": "classical OpenCV pipeline (perception.lanes.detector); the paper used YOLOP",
                    "target_offset_error_m": 0.1, "roads": {}}
         for road_name in cfg.roads:
             per = {lit: summarise([r for r in rows if r["road"] == road_name and r["lighting"] == lit])

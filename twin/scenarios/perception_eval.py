@@ -34,7 +34,7 @@ from twin.artifacts import atomic_output_dir, write_csv, write_json
 from twin.scene.compose import CameraRig, SceneSpec
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
 from twin.scene.road import RoadSpec
-from perception.yolo_decode import box_iou
+from perception.detection.yolo_decode import box_iou
 from twin.sensors.camera import Camera, add_sensor_noise
 from twin.sensors.ground_truth import pedestrian_labels
 from twin.sensors.overlay import annotate_frame

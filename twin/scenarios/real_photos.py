@@ -22,7 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perception.yolo_decode import box_iou
+from perception.detection.yolo_decode import box_iou
 
 
 @dataclass(frozen=True)
@@ -161,7 +161,7 @@ def evaluate(detect, photos: list[Photo], threshold: float = 0.3,
 
 def run_real_photo_eval(detector, out: Path, photos_dir: Path | None = None, threshold: float = 0.3,
                         detector_path: Path | None = None) -> dict:
-    """Evaluate a :class:`perception.detector.PersonDetector` on the bundled photographs (and those of
+    """Evaluate a :class:`perception.detection.detector.PersonDetector` on the bundled photographs (and those of
     ``photos_dir``) and write ``results.json`` and ``detections.png`` into ``out`` (atomically)."""
     import hashlib
 

@@ -13,7 +13,7 @@ into a temporary folder, read back and scored:
   leaves every other draw unchanged), so the lightings compare pair by pair.
 
 Every eligible labelled pedestrian (visible box ≥ 20 px, occlusion ≤ 0.2) is scored by the window
-method of :mod:`perception.realism` (that of ``shared/realism/check_render.py``); figures are
+method of :mod:`perception.detection.realism` (that of ``shared/realism/check_render.py``); figures are
 reported per source, lighting and range bin, with the issue's targets checked (:data:`TARGETS`).
 
 Outputs (``out/``, written atomically): ``results.json``, ``per_pedestrian.csv`` and ``worst_misses.png``
@@ -33,9 +33,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perception.realism import (FOUND_SCORE_MIN, IOU_MIN, MAX_OCCLUSION, MIN_BOX_HEIGHT_PX, RANGE_BINS_M,
+from perception.detection.realism import (FOUND_SCORE_MIN, IOU_MIN, MAX_OCCLUSION, MIN_BOX_HEIGHT_PX, RANGE_BINS_M,
                                 WINDOW_OVER_BOX_HEIGHT, eligible, range_bin, summarise_scores, window_score)
-from perception.ssdlite import SSDLITE_SHA256, file_sha256
+from perception.detection.ssdlite import SSDLITE_SHA256, file_sha256
 from twin.artifacts import atomic_output_dir, write_json
 from twin.scenarios.dataset import LIGHTINGS as DATASET_LIGHTINGS
 from twin.scenarios.dataset import DatasetConfig, generate_dataset
@@ -176,7 +176,7 @@ def load_realism_detector(path: Path | None = None, backend: str = "auto", imgsz
     ValueError
         A backend or ``imgsz`` that does not fit the file.
     """
-    from perception.ssdlite import SsdliteDetector, is_tf_detection_onnx
+    from perception.detection.ssdlite import SsdliteDetector, is_tf_detection_onnx
     from twin.sensors.perception import BACKENDS, DEFAULT_IMGSZ, make_detector
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: allowed {list(BACKENDS)}")
@@ -192,7 +192,7 @@ def load_realism_detector(path: Path | None = None, backend: str = "auto", imgsz
     p = Path(path)
     side = DEFAULT_IMGSZ if imgsz is None else int(imgsz)
     if p.suffix.lower() == ".onnx" and backend in ("auto", "onnx"):
-        from perception.detector import load_detector
+        from perception.detection.detector import load_detector
         det = load_detector(p, backend="onnxruntime", imgsz=imgsz, conf=YOLO_CONF)
         kind, used = "yolo-onnx", "onnxruntime"
     else:
@@ -426,7 +426,7 @@ def run_realism_eval(cfg: RealismEvalConfig, out: Path, detector: RealismDetecto
     results = {
         "detector": detector.describe(),
         "method": {
-            "reference": "shared/realism/check_render.py (reimplemented in perception/realism.py)",
+            "reference": "shared/realism/check_render.py (reimplemented in perception/detection/realism.py)",
             "window": "square, side = window_over_box_height × visible box height, centred on the box, "
                       "border reflect (cv2.BORDER_REFLECT), resized bilinear to window_px",
             "window_over_box_height": WINDOW_OVER_BOX_HEIGHT, "window_px": detector.window_px,

@@ -4,9 +4,9 @@ plus the ground truth it is scored against.
 At each frame time (``rate_hz``, on the first :meth:`LaneCamera.poll` at or after it) the twin renders
 the roof camera, Gaussian sensor noise (``noise_dn``, seeded) is added, the filter is predicted to the
 frame's time with the mean speed and yaw rate the caller passed since the previous frame, the detector
-(:class:`perception.lanes.LaneDetector`, seeded by that prediction) finds the lane, and the filter
-(:class:`perception.lane_filter.LaneKalman`) folds the observation in. The resulting
-:class:`~perception.lane_filter.LaneEstimate` is stamped with the *frame's* time and delivered
+(:class:`perception.lanes.detector.LaneDetector`, seeded by that prediction) finds the lane, and the filter
+(:class:`perception.lanes.filter.LaneKalman`) folds the observation in. The resulting
+:class:`~perception.lanes.filter.LaneEstimate` is stamped with the *frame's* time and delivered
 ``latency_s`` later. Between frames :meth:`~LaneCamera.poll` only does a comparison and two additions,
 so it can be called at the control rate.
 """
@@ -21,8 +21,8 @@ from typing import Optional
 import numpy as np
 
 from perception.camera_model import wrap_angle
-from perception.lane_filter import LaneEstimate, LaneFilterConfig, LaneKalman
-from perception.lanes import LaneDetector, LaneDetectorConfig, LaneObservation
+from perception.lanes.filter import LaneEstimate, LaneFilterConfig, LaneKalman
+from perception.lanes.detector import LaneDetector, LaneDetectorConfig, LaneObservation
 from twin.scene.compose import CameraRig
 from twin.scene.road import RoadSpec
 from twin.sensors.camera import Camera, add_sensor_noise
@@ -33,7 +33,7 @@ def lane_truth(road: RoadSpec, x_m: float, y_m: float, yaw_rad: float,
     """True (offset_m, heading_rad, curvature_1pm) of the ego lane for a vehicle origin at world (x, y)
     heading ``yaw_rad``.
 
-    Signs as in :mod:`perception.lanes`: offset > 0 left of the ego-lane centre line, heading > 0 yawed
+    Signs as in :mod:`perception.lanes.detector`: offset > 0 left of the ego-lane centre line, heading > 0 yawed
     left of the lane tangent, curvature > 0 for a lane turning left (the road's curvature where the
     origin is: 0 on the lead-in). ``s_hint_m`` is passed to :meth:`RoadSpec.to_road`.
     """

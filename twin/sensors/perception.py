@@ -12,7 +12,7 @@ from pathlib import Path
 from perception.camera_model import PinholeCamera
 from perception.offline import cache_dir
 from perception.pipeline import PerceptionPipeline
-from perception.tracking import TrackerConfig
+from perception.tracking.tracker import TrackerConfig
 from twin.scene.compose import ASSETS_DIR
 
 WEIGHTS_DIR = ASSETS_DIR / "weights"
@@ -40,7 +40,7 @@ def letterbox_shape(frame_hw: tuple[int, int], imgsz: int, stride: int = 32) -> 
 
 def onnx_for(pt_path: Path, shape_hw: tuple[int, int]) -> Path:
     """An ONNX export of an ultralytics ``.pt`` with input ``shape_hw``, cached by the file's hash."""
-    from perception.detector import export_onnx
+    from perception.detection.detector import export_onnx
     pt_path = Path(pt_path)
     digest = hashlib.sha256(pt_path.read_bytes()).hexdigest()[:16]
     out = cache_dir() / "onnx" / f"{pt_path.stem}-{digest}-{shape_hw[0]}x{shape_hw[1]}.onnx"
@@ -57,7 +57,7 @@ def make_detector(weights: Path | None = None, backend: str = "auto", imgsz: int
     ``backend="onnx"`` with a ``.pt`` file exports it to ONNX first (cached), with the fixed input shape
     that ultralytics' predict would use for frames of ``frame_hw`` (so both backends see the same input).
     """
-    from perception.detector import load_detector
+    from perception.detection.detector import load_detector
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: allowed {list(BACKENDS)}")
     path = Path(weights) if weights is not None else DEFAULT_DETECTOR
@@ -74,7 +74,7 @@ def make_detector(weights: Path | None = None, backend: str = "auto", imgsz: int
 
 def make_box3d(weights: Path | None = None):
     """The 3D-box estimator from ``weights`` (default the shipped one)."""
-    from perception.box3d import Box3DEstimator
+    from perception.box3d.estimator import Box3DEstimator
     return Box3DEstimator.load(Path(weights) if weights is not None else DEFAULT_BOX3D)
 
 

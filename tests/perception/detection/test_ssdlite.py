@@ -10,14 +10,14 @@ import cv2
 import numpy as np
 import pytest
 
-from perception.detector import Box2D
+from perception.detection.detector import Box2D
 from perception.errors import WeightsError
-from perception.realism import (FOUND_SCORE_MIN, RANGE_BINS_M, WINDOW_OVER_BOX_HEIGHT, cut_window, eligible,
+from perception.detection.realism import (FOUND_SCORE_MIN, RANGE_BINS_M, WINDOW_OVER_BOX_HEIGHT, cut_window, eligible,
                                 range_bin, summarise_scores, window_score)
-from perception.ssdlite import (INPUT_NAME, INPUT_PX, OUTPUT_NAMES, SSDLITE_SHA256, SsdliteDetector, boxes_to_pixels,
+from perception.detection.ssdlite import (INPUT_NAME, INPUT_PX, OUTPUT_NAMES, SSDLITE_SHA256, SsdliteDetector, boxes_to_pixels,
                                 decode_outputs, file_sha256, is_tf_detection_onnx)
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 WEIGHTS = REPO / "assets" / "weights" / "ssdlite_mobilenet_v2_coco.onnx"
 
 

@@ -95,7 +95,7 @@ def train_detector(data_dir: Path, out_weights: Path, cfg: DetectorTrainConfig =
         torch.set_num_threads(torch_threads)
         init_sha = None
         if init_weights is not None:
-            from perception.detector import load_detector
+            from perception.detection.detector import load_detector
             load_detector(Path(init_weights))  # a clear WeightsError for a bad file
             init_sha = hashlib.sha256(Path(init_weights).read_bytes()).hexdigest()
         model = YOLO(str(init_weights) if init_weights is not None else cfg.model)

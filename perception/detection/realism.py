@@ -13,8 +13,8 @@ The method, thresholds and range bins are those of ``shared/realism/check_render
 here), so figures from either compare. Which pedestrians count (:func:`eligible`): visible box at least
 :data:`MIN_BOX_HEIGHT_PX` tall and at most :data:`MAX_OCCLUSION` hidden.
 
-Any detector with ``detect(rgb) -> list[Box2D]`` works (:class:`perception.ssdlite.SsdliteDetector`, the
-YOLO detectors of :mod:`perception.detector`); a ``window_px`` attribute, when present, is the side the
+Any detector with ``detect(rgb) -> list[Box2D]`` works (:class:`perception.detection.ssdlite.SsdliteDetector`, the
+YOLO detectors of :mod:`perception.detection.detector`); a ``window_px`` attribute, when present, is the side the
 window is resized to. Pure: no simulator import.
 """
 from __future__ import annotations
@@ -26,8 +26,8 @@ from typing import Protocol, Sequence
 import cv2
 import numpy as np
 
-from perception.detector import Box2D
-from perception.yolo_decode import _check_image, box_iou
+from perception.detection.detector import Box2D
+from perception.detection.yolo_decode import _check_image, box_iou
 
 WINDOW_OVER_BOX_HEIGHT = 2.2
 """Side of the square window, in units of the labelled box's height."""

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from perception.tracking import Detection, EgoPose, PedestrianTracker, TrackerConfig
+from perception.tracking.tracker import Detection, EgoPose, PedestrianTracker, TrackerConfig
 
 
 def _run(seed, sigma=0.8, dropout=0.0, with_clutter=False):

@@ -130,7 +130,7 @@ def box3d_loss(orientation: torch.Tensor, confidence: torch.Tensor, dims_residua
     orientation, confidence, dims_residual : torch.Tensor
         Network outputs, shapes (B, n_bins, 2), (B, n_bins), (B, 3).
     target_cos_sin : torch.Tensor, shape (B, n_bins, 2)
-        ``(cos, sin)`` of the true offset from each bin centre (:meth:`perception.multibin.MultiBin.encode`).
+        ``(cos, sin)`` of the true offset from each bin centre (:meth:`perception.box3d.multibin.MultiBin.encode`).
     target_conf : torch.Tensor, shape (B, n_bins)
         One-hot bin target.
     target_mask : torch.Tensor of bool, shape (B, n_bins)

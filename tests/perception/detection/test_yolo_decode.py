@@ -4,7 +4,7 @@ import itertools
 import numpy as np
 import pytest
 
-from perception.yolo_decode import (LAYOUT_ULTRALYTICS, LAYOUT_YOLOV5, PAD_VALUE, LetterboxParams, box_iou, decode,
+from perception.detection.yolo_decode import (LAYOUT_ULTRALYTICS, LAYOUT_YOLOV5, PAD_VALUE, LetterboxParams, box_iou, decode,
                                     decode_ultralytics, decode_yolov5, detect_layout, letterbox, nms,
                                     scale_boxes_back, xywh_to_xyxy)
 

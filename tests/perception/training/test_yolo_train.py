@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from perception.yolo_train import DetectorTrainConfig, train_detector
+from perception.training.yolo import DetectorTrainConfig, train_detector
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +23,7 @@ def test_one_epoch_on_a_few_images_trains_offline_and_loads(tiny_dataset, tmp_pa
     report = json.loads(out.with_suffix(".train.json").read_text())
     assert report["settings"]["epochs"] == 1 and report["dataset"]["n"] == 6
     assert set(summary["val_metrics"]) == {"precision", "recall", "map50", "map50_95"}
-    from perception.detector import load_detector
+    from perception.detection.detector import load_detector
     det = load_detector(out, imgsz=128)
     assert det.detect(__import__("numpy").zeros((90, 160, 3), "uint8")) is not None
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from perception.camera_model import PinholeCamera
-from perception.ranging import (RangeCue, RangeErrorModel, azimuth_rad, box3d_range, fuse, ground_plane_range,
+from perception.tracking.ranging import (RangeCue, RangeErrorModel, azimuth_rad, box3d_range, fuse, ground_plane_range,
                                 height_prior_range, position_car_m)
 
 # camera axes in the car frame (x fwd, y left, z up): cam x = −y_car, cam y = −z_car, cam z = x_car

@@ -1,9 +1,9 @@
 """Monocular 3D boxes of detected pedestrians (Mousavian et al. 2017): CNN + 2D–3D constraint.
 
-Per 2D box (from a detector): the crop goes through :class:`perception.box3d_net.Box3DNet`, which gives
+Per 2D box (from a detector): the crop goes through :class:`perception.box3d.net.Box3DNet`, which gives
 the dimensions (class mean + residual) and the observation angle ``alpha`` (MultiBin); the global yaw is
 ``alpha + theta_ray`` with ``theta_ray`` the ray angle of the box; then
-:func:`perception.box3d_solver.solve_translation` places the box so that its projection fits the 2D box.
+:func:`perception.box3d.solver.solve_translation` places the box so that its projection fits the 2D box.
 ``theta_ray`` is first taken through the 2D box's centre column and then (``refine_iters`` times)
 through the solved 3D centre, which is how ``alpha`` is defined in the labels.
 
@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from perception.box3d_net import Box3DNet, crop_boxes, normalise_crops
-from perception.box3d_solver import (
+from perception.box3d.net import Box3DNet, crop_boxes, normalise_crops
+from perception.box3d.solver import (
     global_yaw_rad,
     solve_translation,
     theta_ray_rad,
@@ -43,7 +43,7 @@ from perception.box3d_solver import (
 )
 from perception.camera_model import PinholeCamera
 from perception.errors import WeightsError
-from perception.multibin import MultiBin
+from perception.box3d.multibin import MultiBin
 
 FORMAT_TAG = "mkz-box3d/1"
 """Format tag of :class:`Box3DEstimator` weights files."""
@@ -121,7 +121,7 @@ class Box3DEstimator:
     metadata : dict
         Training settings and metrics (saved with the weights).
     horizontal : {"sides", "center"}
-        Solver variant for untruncated boxes (see :func:`perception.box3d_solver.solve_translation`).
+        Solver variant for untruncated boxes (see :func:`perception.box3d.solver.solve_translation`).
     refine_iters : int
         Re-solves with the ray through the solved centre (≥ 0).
     truncation_margin_px : float

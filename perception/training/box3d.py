@@ -10,12 +10,12 @@ the box is scaled by up to ±``jitter_scale_frac`` about its centre (kept inside
 cheap, each object's box plus a ``context_frac`` margin is cut once into a patch at the crop's
 resolution; every epoch the jittered crops are resampled from the patches with ``grid_sample``.
 A horizontal flip (probability ``flip_prob``) mirrors the crop and maps ``alpha → wrap(π − alpha)``
-(:func:`perception.multibin.flip_alpha`). Colour jitter: brightness, contrast, saturation, per-channel
+(:func:`perception.box3d.multibin.flip_alpha`). Colour jitter: brightness, contrast, saturation, per-channel
 gain, pixel noise.
 
-Validation (the val split, crops by :func:`perception.box3d_net.crop_boxes` of the true visible box, no
+Validation (the val split, crops by :func:`perception.box3d.net.crop_boxes` of the true visible box, no
 augmentation): dimension MAE per axis (and height MAE per kind), orientation error of ``alpha``, and the
-solver's range error — the distance from :meth:`perception.box3d.Box3DEstimator.solve` with the
+solver's range error — the distance from :meth:`perception.box3d.estimator.Box3DEstimator.solve` with the
 predicted dimensions and yaw on the true visible box against the true ``distance_m``, for objects
 5–25 m away with truncation < 0.05, as median |error| and RMS in % of range. Diagnostics split that by
 kind and occlusion, and compare the true dimensions (yaw predicted, or true) and the class mean.
@@ -39,8 +39,8 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from perception.box3d import FORMAT_TAG, Box3DEstimator
-from perception.box3d_net import (
+from perception.box3d.estimator import FORMAT_TAG, Box3DEstimator
+from perception.box3d.net import (
     Box3DNet,
     box3d_loss,
     count_parameters,
@@ -48,7 +48,7 @@ from perception.box3d_net import (
     normalise_crops,
 )
 from perception.camera_model import PinholeCamera, wrap_angle
-from perception.multibin import MultiBin, flip_alpha
+from perception.box3d.multibin import MultiBin, flip_alpha
 
 RANGE_EVAL_M = (5.0, 25.0)
 MAX_TRUNCATION_EVAL = 0.05
@@ -64,7 +64,7 @@ class Box3DTrainConfig:
         Passes over the training objects, seed of every draw, crops per step.
     lr, lr_final_frac : float
         Adam learning rate, decayed by a cosine to ``lr · lr_final_frac`` at the last step.
-    crop_hw_px, widths, fc, n_bins : see :class:`perception.box3d_net.Box3DNet`.
+    crop_hw_px, widths, fc, n_bins : see :class:`perception.box3d.net.Box3DNet`.
     overlap_rad : float
         MultiBin overlap, rad.
     w_dim, w_orient : float
@@ -364,7 +364,7 @@ def train_box3d(dataset_dirs: list[Path], out_path: Path, epochs: int = 30, seed
     dataset_dirs : list of Path
         Data set folders (see the module notes); their train splits are pooled.
     out_path : Path
-        Weights file to write (:meth:`perception.box3d.Box3DEstimator.save`); the metrics go next to it as
+        Weights file to write (:meth:`perception.box3d.estimator.Box3DEstimator.save`); the metrics go next to it as
         ``<stem>.train.json``.
     epochs, seed : int
         Passes over the training objects; seed of every random draw.

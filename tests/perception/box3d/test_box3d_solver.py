@@ -4,7 +4,7 @@ import time
 import numpy as np
 import pytest
 
-from perception.box3d_solver import (
+from perception.box3d.solver import (
     SIDE_NAMES,
     global_yaw_rad,
     is_truncated,

@@ -7,20 +7,20 @@ import numpy as np
 import pytest
 import torch
 
-from perception.box3d import FORMAT_TAG, Box3D, Box3DEstimator
-from perception.box3d_net import (
+from perception.box3d.estimator import FORMAT_TAG, Box3D, Box3DEstimator
+from perception.box3d.net import (
     Box3DNet,
     box3d_loss,
     count_parameters,
     crop_boxes,
     normalise_crops,
 )
-from perception.box3d_train import train_box3d
+from perception.training.box3d import train_box3d
 from perception.camera_model import PinholeCamera, box_corners, wrap_angle
 from perception.errors import WeightsError
-from perception.multibin import MultiBin
+from perception.box3d.multibin import MultiBin
 
-SHIPPED = Path(__file__).resolve().parents[2] / "assets" / "weights" / "box3d_person.pt"
+SHIPPED = Path(__file__).resolve().parents[3] / "assets" / "weights" / "box3d_person.pt"
 ROT_CAR_FROM_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from perception.camera_model import PinholeCamera
-from perception.lanes import (LaneDetector, LaneDetectorConfig, coeffs_from_lane_values,
+from perception.lanes.detector import (LaneDetector, LaneDetectorConfig, coeffs_from_lane_values,
                               lane_values_from_coeffs)
 
 WIDTH_M = 3.6
@@ -183,8 +183,8 @@ def test_detect_is_fast(detector):
 def test_lane_modules_are_pure():
     import ast
     from pathlib import Path
-    root = Path(__file__).resolve().parents[2] / "perception"
-    for name in ("lanes.py", "lane_filter.py", "ssdlite.py", "realism.py"):
+    root = Path(__file__).resolve().parents[3] / "perception"
+    for name in ("lanes/detector.py", "lanes/filter.py", "detection/ssdlite.py", "detection/realism.py"):
         tree = ast.parse((root / name).read_text())
         for node in ast.walk(tree):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \

@@ -2,7 +2,7 @@
 
 * :class:`UltralyticsDetector` — ``ultralytics.YOLO(weights).predict`` (``.pt``; it can also run ``.onnx``).
 * :class:`OnnxDetector` — onnxruntime on the CPU with this package's own letterbox, decode and NMS
-  (:mod:`perception.yolo_decode`); reads both the ``ultralytics`` export ``[1, 4 + nc, N]`` and the original
+  (:mod:`perception.detection.yolo_decode`); reads both the ``ultralytics`` export ``[1, 4 + nc, N]`` and the original
   YOLOv5 repository's export ``[1, N, 5 + nc]``.
 * :func:`load_detector` — picks one by the file's suffix; every unreadable / unsuitable file raises
   :class:`~perception.errors.WeightsError`.
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from perception.errors import WeightsError
-from perception.yolo_decode import (LAYOUT_YOLOV5, _check_image, decode, detect_layout, letterbox, nms,
+from perception.detection.yolo_decode import (LAYOUT_YOLOV5, _check_image, decode, detect_layout, letterbox, nms,
                                     scale_boxes_back)
 
 PERSON = "person"
@@ -334,7 +334,7 @@ class OnnxDetector(PersonDetector):
     ----------
     onnx_path : str or Path
         ONNX file: input ``[1, 3, H, W]`` float (RGB, 0..1), first output in either layout of
-        :mod:`perception.yolo_decode`.
+        :mod:`perception.detection.yolo_decode`.
     imgsz : int or (height, width), optional
         Network input size. A fixed-shape model uses its own (``imgsz``, if given, must equal it); a model
         with dynamic height/width uses ``imgsz`` (default 416, a multiple of 32) and "rect" letterboxing

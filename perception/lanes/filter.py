@@ -1,7 +1,7 @@
 """Kalman filter of the ego lane: offset, heading and curvature, predicted with the car's own motion
 (pure numpy).
 
-State ``[offset_m, heading_rad, curvature_1pm]`` with the signs of :mod:`perception.lanes` (offset > 0:
+State ``[offset_m, heading_rad, curvature_1pm]`` with the signs of :mod:`perception.lanes.detector` (offset > 0:
 car left of the lane centre; heading > 0: car yawed left of the lane; curvature > 0: lane turns left).
 Between frames the car's speed ``v`` and yaw rate ``ω`` (wheel odometry and the gyro on the car; the
 twin's state in simulation) drive the small-angle kinematics
@@ -13,7 +13,7 @@ twin's state in simulation) drive the small-angle kinematics
 integrated exactly for constant ``v`` and ``ω`` over the step. Process noise: white lateral velocity
 (``lateral_speed_noise_mps``, tire slip and model error), white yaw-rate error
 (``yaw_rate_noise_rad_s``) and a curvature random walk per metre travelled
-(``curvature_noise_1pm_per_sqrt_m``). Each valid :class:`~perception.lanes.LaneObservation` is a direct
+(``curvature_noise_1pm_per_sqrt_m``). Each valid :class:`~perception.lanes.detector.LaneObservation` is a direct
 measurement of the three states with the detector's own 1-σ (floored at ``min_*_std``); an
 observation whose Mahalanobis distance exceeds ``gate_chi2`` (χ², 3 dof) is rejected, and after
 ``reset_after_rejections`` rejections in a row the filter restarts from the observation (the car
@@ -92,7 +92,7 @@ class LaneFilterConfig:
 
 @dataclass(frozen=True)
 class LaneEstimate:
-    """The filtered lane at ``stamp_s`` (signs as in :mod:`perception.lanes`).
+    """The filtered lane at ``stamp_s`` (signs as in :mod:`perception.lanes.detector`).
 
     Parameters
     ----------
@@ -190,7 +190,7 @@ class LaneKalman:
         self._rejections = 0
 
     def update(self, obs) -> LaneEstimate:
-        """Fold in a :class:`~perception.lanes.LaneObservation` taken at the filter's current time.
+        """Fold in a :class:`~perception.lanes.detector.LaneObservation` taken at the filter's current time.
 
         Invalid observations (``obs.valid`` False, or None) are skipped; gated-out ones are counted.
         """

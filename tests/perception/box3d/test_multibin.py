@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from perception.camera_model import box_corners, wrap_angle
-from perception.multibin import MultiBin, flip_alpha
+from perception.box3d.multibin import MultiBin, flip_alpha
 
 
 def test_two_bin_layout():

@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from perception.detector import (Box2D, OnnxDetector, PersonDetector, UltralyticsDetector, export_onnx,
+from perception.detection.detector import (Box2D, OnnxDetector, PersonDetector, UltralyticsDetector, export_onnx,
                                  load_detector, person_index_from_names)
 from perception.errors import WeightsError
-from perception.yolo_decode import LAYOUT_ULTRALYTICS, LAYOUT_YOLOV5
+from perception.detection.yolo_decode import LAYOUT_ULTRALYTICS, LAYOUT_YOLOV5
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 # Known boxes in network-input pixels (cx, cy, w, h), and the frame they are mapped back to.
 # Frame 480×640 into a 256×320 (h×w) input: scale 0.5, resized 240×320, pad_y = 8, pad_x = 0.
@@ -350,9 +350,9 @@ CHILD = textwrap.dedent(r'''
     import torch
     from ultralytics import YOLO
     from ultralytics.nn.tasks import DetectionModel
-    from perception.detector import OnnxDetector, UltralyticsDetector, export_onnx, load_detector
+    from perception.detection.detector import OnnxDetector, UltralyticsDetector, export_onnx, load_detector
     from perception.errors import WeightsError
-    from perception.yolo_decode import decode, letterbox
+    from perception.detection.yolo_decode import decode, letterbox
 
     torch.set_num_threads(1)
     tmp = Path(sys.argv[1])

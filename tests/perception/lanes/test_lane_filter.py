@@ -4,7 +4,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from perception.lane_filter import LaneFilterConfig, LaneKalman, transition
+from perception.lanes.filter import LaneFilterConfig, LaneKalman, transition
 
 
 @dataclass

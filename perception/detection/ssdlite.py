@@ -1,7 +1,7 @@
 """COCO SSDLite-MobileNetV2 (TensorFlow Object Detection API export) run by onnxruntime: person boxes.
 
 A detector trained only on real photographs (COCO), used to ask whether the twin's pedestrians look
-like people to the real world (``twin eval-realism``, :mod:`perception.realism`). The shipped file is
+like people to the real world (``twin eval-realism``, :mod:`perception.detection.realism`). The shipped file is
 ``assets/weights/ssdlite_mobilenet_v2_coco.onnx`` (model card in ``assets/weights/README.md``).
 
 The graph's interface (the Object Detection API's export, converted with tf2onnx):
@@ -14,7 +14,7 @@ The graph's interface (the Object Detection API's export, converted with tf2onnx
   inside the graph.
 
 Pure: no simulator import. Images are ``(H, W, 3)`` uint8 **RGB**; boxes are :class:`Box2D` in the
-image's pixels (x right, y down), as :mod:`perception.detector` returns them.
+image's pixels (x right, y down), as :mod:`perception.detection.detector` returns them.
 """
 from __future__ import annotations
 
@@ -25,9 +25,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perception.detector import Box2D
+from perception.detection.detector import Box2D
 from perception.errors import WeightsError
-from perception.yolo_decode import _check_image
+from perception.detection.yolo_decode import _check_image
 
 INPUT_PX = 300
 """Side of the square network input, px (the model was trained at 300 × 300)."""
@@ -133,7 +133,7 @@ class SsdliteDetector:
     name : str
         Backend and file, for logs.
     window_px : int
-        Side to which :func:`perception.realism.window_score` resizes a window (:data:`INPUT_PX`).
+        Side to which :func:`perception.detection.realism.window_score` resizes a window (:data:`INPUT_PX`).
     path : Path
     sha256 : str
         The file's sha256.
