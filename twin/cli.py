@@ -1,4 +1,4 @@
-"""The ``twin`` command line: a thin layer over the Python API (``twin.scenarios``, ``twin.bench``)."""
+"""The ``twin`` command line: a thin layer over the Python API (``twin.scenarios``, ``twin.bench.physics``)."""
 from __future__ import annotations
 
 import sys
@@ -235,7 +235,7 @@ def bench_group() -> None:
 def bench_physics_cmd(out, runs) -> None:
     """Real-time factor of the paper scenario and its overhead over a raw mj_step loop."""
     from twin.artifacts import write_json_atomic
-    from twin.bench import bench_physics
+    from twin.bench.physics import bench_physics
     result = bench_physics(runs=runs)
     write_json_atomic(out, result)
     click.echo(f"real-time factor {result['real_time_factor']:.1f} (target ≥ {result['targets']['real_time_factor']}), "
@@ -252,7 +252,7 @@ def bench_physics_cmd(out, runs) -> None:
 def bench_render_cmd(out, frames, repeats) -> None:
     """Camera frames per second at 640×360, full scene, against a raw mujoco.Renderer loop."""
     from twin.artifacts import write_json_atomic
-    from twin.bench_render import bench_render
+    from twin.bench.render import bench_render
     result = bench_render(frames=frames, repeats=repeats)
     write_json_atomic(out, result)
     click.echo(f"{result['fps']:.1f} fps (target ≥ {result['targets']['fps']}), overhead ratio "
@@ -269,7 +269,7 @@ def bench_render_cmd(out, frames, repeats) -> None:
 def bench_skin_cmd(out, frames, repeats) -> None:
     """Pedestrian mesh deformation: MuJoCo <skin> against a per-frame vertex update, 3 pedestrians."""
     from twin.artifacts import write_json_atomic
-    from twin.bench_skin import bench_skin
+    from twin.bench.skin import bench_skin
     result = bench_skin(frames=frames, repeats=repeats)
     write_json_atomic(out, result)
     f = result["fps"]

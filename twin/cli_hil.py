@@ -17,7 +17,7 @@ _VEHICLE_ONLY = ("video", "camera_device", "duration", "camera_lateral", "camera
 
 
 def _bus_options(f, command: bool = False):
-    from twin.hil.bus import DEFAULT_BITRATE, VALID_INTERFACES
+    from controllers.dbw.bus import DEFAULT_BITRATE, VALID_INTERFACES
     decorators = (
         click.option("--can-interface", default="socketcan", show_default=True,
                      help=f"python-can interface: {', '.join(VALID_INTERFACES)}."),
@@ -36,8 +36,8 @@ def _bus_options(f, command: bool = False):
 
 def _open(can_interface: str, can_channel: str, bitrate: int, dry_run: bool = False):
     """Validate the bus options and open the bus (None in dry-run); errors become clear CLI messages."""
-    from twin.hil.bus import BusConfig, open_bus
-    from twin.hil.errors import BusOpenError, HilConfigError
+    from controllers.dbw.bus import BusConfig, open_bus
+    from controllers.dbw.errors import BusOpenError, HilConfigError
     try:
         cfg = BusConfig(can_interface, can_channel, int(bitrate))
         return cfg, (None if dry_run else open_bus(cfg))
@@ -46,7 +46,7 @@ def _open(can_interface: str, can_channel: str, bitrate: int, dry_run: bool = Fa
 
 
 def _check_log(log_path):
-    from twin.hil.errors import HilConfigError
+    from controllers.dbw.errors import HilConfigError
     from twin.hil.logs import check_log_path
     if log_path is None:
         return None
@@ -83,7 +83,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
         log_path = _check_log(log_path)
         out = out or Path("runs/hil_mirror" if mode == "mirror" else "runs/hil_vehicle")
         bus_cfg, bus = _open(can_interface, can_channel, bitrate, dry_run)
-        from twin.hil.bridge import BridgeConfig, DbwBridge
+        from controllers.dbw.bridge import BridgeConfig, DbwBridge
         try:
             cfg = brake_scenario_from_options(brake)
             bridge = DbwBridge(bus, BridgeConfig(deadline_s=deadline), dry_run=dry_run, printer=click.echo)
@@ -156,7 +156,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
         """The twin plays the car on the bus: consumes DBW commands, applies them to its physics and publishes
         the reports at 50 Hz, with the firmware's timeout, watchdog, override and fault rules."""
         from twin.hil.ecu import EcuConfig, OverrideEvent
-        from twin.hil.errors import HilConfigError
+        from controllers.dbw.errors import HilConfigError
         try:
             events = tuple(OverrideEvent.parse(o) for o in overrides)
             ecfg = EcuConfig(command_timeout_s=command_timeout, overrides=events)
@@ -182,7 +182,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
     @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
     def can_decode_cmd(log, out, no_plots) -> None:
         """Decode a candump (.log), ASC or BLF frame log with the Dataspeed DBC."""
-        from twin.hil.errors import HilConfigError
+        from controllers.dbw.errors import HilConfigError
         from twin.hil.logs import decode_log
         try:
             s = decode_log(log, out, plots=not no_plots)
@@ -202,12 +202,12 @@ def register(main: click.Group, bench_group: click.Group) -> None:
     def bench_can_cmd(out, duration, can_interface, can_channel, bitrate) -> None:
         """50 Hz DBW command period and jitter over --duration, against the bare scheduler loop."""
         from twin.artifacts import write_json_atomic
-        from twin.hil.bench import bench_can
+        from twin.bench.can import bench_can
         _open(can_interface, can_channel, bitrate, dry_run=True)   # validate before the timed loops
         try:
             result = bench_can(duration, interface=can_interface, channel=can_channel, bitrate=int(bitrate))
         except Exception as err:
-            from twin.hil.errors import BusOpenError
+            from controllers.dbw.errors import BusOpenError
             if isinstance(err, BusOpenError):
                 raise click.ClickException(str(err)) from None
             raise
@@ -243,7 +243,7 @@ def _mirror(cfg, bridge, out, realtime, log_path, bus_cfg, brake) -> None:
 
 def _vehicle(cfg, bridge, out, log_path, bus_cfg, video, camera_device, duration, camera_lateral, camera_height,
              camera_pitch, camera_fovy, perception_deadline, brake) -> None:
-    from twin.hil.errors import HilConfigError
+    from controllers.dbw.errors import HilConfigError
     from twin.hil.vehicle_run import run_vehicle_cli
     try:
         s = run_vehicle_cli(cfg, bridge, out, log_path, bus_cfg, video, camera_device, duration,

@@ -267,7 +267,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
         """Per-frame latency of detector, 3D box and tracker; ONNX backend vs ultralytics predict."""
         from perception.errors import WeightsError
         from twin.artifacts import write_json_atomic
-        from twin.bench_perception import bench_perception
+        from twin.bench.perception import bench_perception
         if imgsz is not None and imgsz % 32:
             raise click.UsageError(f"--imgsz {imgsz}: must be a multiple of 32")
         try:
@@ -289,7 +289,7 @@ def register(main: click.Group, bench_group: click.Group) -> None:
         """Real-time factor of the camera-in-the-loop paper run, with a per-stage time breakdown."""
         from perception.errors import WeightsError
         from twin.artifacts import write_json_atomic
-        from twin.bench_loop import bench_loop
+        from twin.bench.loop import bench_loop
         try:
             result = bench_loop(tuple(rates) or (10.0, 15.0))
         except WeightsError as err:

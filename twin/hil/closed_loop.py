@@ -15,8 +15,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from controllers.dbw import DbwCommand
-from twin.hil.bridge import DbwBridge
-from twin.hil.controller_node import BrakeTestController, OdometryRange, speed_hold_feedforward
+from controllers.dbw.bridge import DbwBridge
+from controllers.dbw.controller_node import BrakeTestController, OdometryRange, speed_hold_feedforward
 from twin.hil.ecu import SimulatedEcu
 from twin.scene.pedestrian import Motion
 from twin.vehicle.actuation import S_BRAKE

@@ -12,7 +12,7 @@ import numpy as np
 from twin.artifacts import atomic_output_dir, write_csv, write_json
 from twin.hil.ecu import SUBSYSTEMS, EcuConfig, SimulatedEcu
 from twin.hil.logs import FrameLog
-from twin.hil.scheduler import Ticker
+from controllers.dbw.scheduler import Ticker
 from twin.vehicle.actuation import S_BRAKE
 from twin.vehicle.step import ST_MOUNT_X, ST_SPEED
 

@@ -1,9 +1,5 @@
-"""Frame logs (candump ``.log``, Vector ``.asc``, ``.blf``) written with python-can's writers, and
-``twin can-decode``: a log → one CSV per message, PNG plots and a summary JSON, decoded with the DBC.
-
-A log is written beside its final name (``.NAME.partial.EXT``) and renamed into place when it is closed,
-so an interrupted process never leaves a file that looks complete.
-"""
+"""``twin can-decode``: a frame log (candump, ASC, BLF; written by :mod:`controllers.dbw.frame_log`) → one
+CSV per message, PNG plots and a summary JSON, decoded with the DBC."""
 from __future__ import annotations
 
 import json
@@ -18,65 +14,11 @@ import can
 import numpy as np
 
 from twin.artifacts import atomic_output_dir, write_csv, write_json
-from twin.hil.codec import decode_frame
-from twin.hil.errors import FRAME_ERROR_KINDS, CanFrameError, HilConfigError
+from controllers.dbw.codec import decode_frame
+from controllers.dbw.errors import FRAME_ERROR_KINDS, CanFrameError, HilConfigError
+from controllers.dbw.frame_log import WRITERS, FrameLog, check_log_path  # noqa: F401 (re-exported)
 
 LOG = logging.getLogger("twin.hil")
-
-WRITERS = {".log": can.CanutilsLogWriter, ".asc": can.ASCWriter, ".blf": can.BLFWriter}
-"""Log writer by file extension: candump, Vector ASC, Vector BLF."""
-
-
-def check_log_path(path: Path) -> Path:
-    """Refuse a log file whose extension has no writer (naming the allowed ones)."""
-    path = Path(path)
-    if path.suffix.lower() not in WRITERS:
-        raise HilConfigError(f"--log {str(path)!r}: unknown log format {path.suffix!r}; allowed extensions: "
-                             f"{', '.join(WRITERS)} (candump, ASC, BLF)")
-    return path
-
-
-class FrameLog:
-    """Every frame sent and received, into a python-can log writer chosen by the file's extension.
-
-    Parameters
-    ----------
-    path : Path
-        Final file name (``.log``, ``.asc`` or ``.blf``).
-    channel : str
-        Channel name written with each frame.
-    """
-
-    def __init__(self, path: Path, channel: str = "can0") -> None:
-        self.path = check_log_path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
-        self._writer = WRITERS[self.path.suffix.lower()](str(self._tmp))
-        self.channel = channel
-        self.frames = 0
-
-    def write(self, msg: can.Message, timestamp_s: float, is_rx: bool) -> None:
-        """Log ``msg`` stamped ``timestamp_s`` (s), as received (``is_rx``) or sent."""
-        self._writer.on_message_received(can.Message(
-            timestamp=timestamp_s, arbitration_id=msg.arbitration_id, data=bytes(msg.data), dlc=len(msg.data),
-            is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
-            is_error_frame=msg.is_error_frame, is_rx=is_rx, channel=self.channel))
-        self.frames += 1
-
-    def close(self) -> None:
-        """Flush, close and rename the log into place."""
-        if self._writer is None:
-            return
-        self._writer.stop()
-        self._writer = None
-        os.replace(self._tmp, self.path)
-
-    def __enter__(self) -> "FrameLog":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
 
 def read_log(path: Path) -> Iterable[can.Message]:
     """The frames of a candump / ASC / BLF log (python-can's ``LogReader``)."""
@@ -131,7 +73,7 @@ def _plot(name: str, table: dict, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from twin.hil.dbc import load_dbc
+    from controllers.dbw.dbc import load_dbc
     sigs = [k for k in table if k != "time_s"]
     units = {s.name: s.unit or "" for s in load_dbc().get_message_by_name(name).signals}
     fig, axes = plt.subplots(len(sigs), 1, figsize=(8, 1.4 * len(sigs) + 0.8), sharex=True, squeeze=False)

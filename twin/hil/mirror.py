@@ -3,7 +3,7 @@ the DBW bus (so a logger, a second computer or the car's own bus sees exactly th
 
 The twin stays the plant (the bus's reports are read, logged and summarised but not fed back). In real time
 (the CLI's default) each command is sent at its simulated time on the wall clock, 50 Hz, with a
-:class:`~twin.hil.bridge.Watchdog` guarding the loop; ``realtime=False`` runs as fast as the twin goes
+:class:`~controllers.dbw.bridge.Watchdog` guarding the loop; ``realtime=False`` runs as fast as the twin goes
 (tests, offline log generation). Frame time stamps in the log: seconds since the first command on the wall
 clock in real time, the simulated time otherwise.
 """
@@ -15,9 +15,9 @@ from typing import Optional
 
 from twin import __version__
 from twin.artifacts import atomic_output_dir, write_csv, write_json
-from twin.hil.bridge import DbwBridge, Watchdog
+from controllers.dbw.bridge import DbwBridge, Watchdog
 from twin.hil.logs import FrameLog
-from twin.hil.scheduler import Ticker
+from controllers.dbw.scheduler import Ticker
 
 
 class MirrorHook:

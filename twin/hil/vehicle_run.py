@@ -7,9 +7,9 @@ from typing import Optional
 import numpy as np
 
 from twin.artifacts import atomic_output_dir, write_csv, write_json
-from twin.hil.controller_node import BrakeTestController
+from controllers.dbw.controller_node import BrakeTestController
 from twin.hil.logs import FrameLog
-from twin.hil.vehicle_mode import FrameSource, VehicleConfig, VehicleLoop, camera_from_rig, run_vehicle_realtime
+from controllers.dbw.vehicle_mode import FrameSource, VehicleConfig, VehicleLoop, camera_from_rig, run_vehicle_realtime
 
 PERCEPTION_COLUMNS = ("stamp_s", "detections", "tracks", "range_m", "detector_ms", "box3d_ms", "ranging_ms",
                       "tracker_ms")

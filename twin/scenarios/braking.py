@@ -20,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from controllers.dbw import CmdType, DbwCommand
 from controllers.longitudinal import LongitudinalConfig, LongitudinalPD
-from twin.driver import SpeedHoldDriver
+from controllers.driver import SpeedHoldDriver
 from twin.scene.compose import PedestrianPlacement, SceneSpec
 from twin.scene.pedestrian import Motion
 from twin.scene.road import RoadSpec

@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from controllers.dbw import DbwCommand
 from controllers.lateral import LateralConfig, LateralController, LateralMeasurement
-from twin.driver import SpeedHoldDriver
+from controllers.driver import SpeedHoldDriver
 from twin.metrics import filtered_accel
 from twin.scene.compose import SceneSpec
 from twin.scene.road import RoadSpec

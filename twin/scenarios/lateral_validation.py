@@ -14,7 +14,7 @@ from controllers.bicycle import yaw_rate_gain
 from controllers.dbw import DbwCommand
 from controllers.lateral import LateralConfig
 from controllers.lateral_analysis import poles_at, step_response
-from twin.driver import SpeedHoldDriver
+from controllers.driver import SpeedHoldDriver
 from twin.sim import Twin
 from twin.vehicle.spec import STEERING_RATIO
 

@@ -24,7 +24,7 @@ import numpy as np
 
 from controllers.dbw import CmdType, DbwCommand, PedalCommand
 from twin.artifacts import atomic_output_dir, write_json
-from twin.driver import SpeedHoldDriver
+from controllers.driver import SpeedHoldDriver
 from twin.scene.compose import CameraRig, SceneSpec
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
 from twin.scene.props import PropSpec

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from controllers.dbw import CmdType, DbwCommand, PedalCommand
-from twin.hil.bridge import BridgeConfig, DbwBridge
+from controllers.dbw.bridge import BridgeConfig, DbwBridge
 from twin.hil.closed_loop import LockStep, run_closed_loop
-from twin.hil.codec import decode_frame
+from controllers.dbw.codec import decode_frame
 from twin.hil.ecu import EcuConfig, OverrideEvent, SimulatedEcu
-from twin.hil.errors import HilConfigError
+from controllers.dbw.errors import HilConfigError
 from twin.hil.logs import FrameLog, read_log
 from twin.scenarios.braking import BrakeScenario, run_brake
 

@@ -7,12 +7,12 @@ import pytest
 from click.testing import CliRunner
 
 from twin.cli import main
-from twin.hil.bridge import DbwBridge
-from twin.hil.bus import BusConfig, open_bus
-from twin.hil.errors import BusOpenError, HilConfigError
+from controllers.dbw.bridge import DbwBridge
+from controllers.dbw.bus import BusConfig, open_bus
+from controllers.dbw.errors import BusOpenError, HilConfigError
 from twin.hil.logs import FrameLog, decode_log, load_csv, read_log
 from twin.hil.mirror import run_mirror
-from twin.hil.scheduler import Ticker
+from controllers.dbw.scheduler import Ticker
 from twin.scenarios.braking import BrakeScenario
 
 

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from twin.hil.bridge import DbwBridge
+from controllers.dbw.bridge import DbwBridge
 from twin.hil.closed_loop import LockStep
-from twin.hil.codec import decode_frame
+from controllers.dbw.codec import decode_frame
 from twin.hil.ecu import SimulatedEcu
-from twin.hil.errors import HilConfigError
-from twin.hil.vehicle_mode import FrameSource, camera_from_rig
+from controllers.dbw.errors import HilConfigError
+from controllers.dbw.vehicle_mode import FrameSource, camera_from_rig
 from twin.hil.vehicle_run import build_vehicle_loop
 from twin.scenarios.braking import BrakeScenario
 

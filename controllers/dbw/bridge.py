@@ -1,13 +1,13 @@
 """The computer's side of the DBW bus: controller commands → BrakeCmd / ThrottleCmd / SteeringCmd frames,
-reports → :class:`~twin.hil.feedback.VehicleFeedback`, and the fail-safe rules.
+reports → :class:`~controllers.dbw.feedback.VehicleFeedback`, and the fail-safe rules.
 
 Fail-safe rules (each logged with its reason in :attr:`DbwBridge.events` and on the ``twin.hil`` logger):
 
-* commands are clamped to the DBW's ranges (:func:`twin.hil.codec.encode_command`);
+* commands are clamped to the DBW's ranges (:func:`controllers.dbw.codec.encode_command`);
 * the controller (or perception) raised (:meth:`DbwBridge.fail`), or its latest command is older than
   ``deadline_s`` at a tick: the bridge stops asserting EN and sends released commands (brake and throttle
   NONE, steering 0) with EN = 0, so the DBW hands the car back to the driver;
-* a frame cannot be sent (:class:`~twin.hil.errors.BridgeSendError`): the same, best effort;
+* a frame cannot be sent (:class:`~controllers.dbw.errors.BridgeSendError`): the same, best effort;
 * a report's OVERRIDE bit rises (0 → 1; the first report counts as a rise from 0): the bridge stops
   commanding (EN = 0) until :meth:`DbwBridge.enable` — a report still showing the old override right after
   the re-enable (sent before the DBW saw CLEAR) is not a new override;
@@ -28,11 +28,11 @@ from typing import Callable, Optional
 import can
 
 from controllers.dbw import DbwCommand, PedalCommand
-from twin.hil.codec import STEERING_ANGLE_LIMIT_RAD, decode_frame, encode_command
-from twin.hil.dbc import COMMAND_IDS, COMMAND_PERIOD_S
-from twin.hil.errors import FRAME_ERROR_KINDS, BridgeSendError, CanFrameError
-from twin.hil.feedback import FeedbackTracker, VehicleFeedback
-from twin.hil.logs import FrameLog
+from controllers.dbw.codec import STEERING_ANGLE_LIMIT_RAD, decode_frame, encode_command
+from controllers.dbw.dbc import COMMAND_IDS, COMMAND_PERIOD_S
+from controllers.dbw.errors import FRAME_ERROR_KINDS, BridgeSendError, CanFrameError
+from controllers.dbw.feedback import FeedbackTracker, VehicleFeedback
+from controllers.dbw.frame_log import FrameLog
 
 LOG = logging.getLogger("twin.hil")
 
@@ -173,7 +173,7 @@ class DbwBridge:
 
     def _send(self, frame: can.Message, now_s: float) -> None:
         if self.dry_run:
-            from twin.hil.codec import describe
+            from controllers.dbw.codec import describe
             self.printer(f"{now_s:10.3f}  TX  {describe(frame)}")
         else:
             try:

@@ -3,7 +3,7 @@ frames → checked signal dictionaries, and back from command frames to a :class
 
 Every command is clamped to the DBW's ranges before it is encoded (the clamped fields are reported, so the
 bridge can log them); every received frame is checked against the DBC (ID, DLC, each signal's range, the
-value tables of enumerations) and refused with a :class:`~twin.hil.errors.CanFrameError` when malformed.
+value tables of enumerations) and refused with a :class:`~controllers.dbw.errors.CanFrameError` when malformed.
 """
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ from controllers.dbw import (
     DbwCommand,
     PedalCommand,
 )
-from twin.hil.dbc import BRAKE_CMD, STEERING_CMD, THROTTLE_CMD, load_dbc
-from twin.hil.errors import CanFrameError
+from controllers.dbw.dbc import BRAKE_CMD, STEERING_CMD, THROTTLE_CMD, load_dbc
+from controllers.dbw.errors import CanFrameError
 
 PEDAL_FULL_SCALE = 65535
 """Raw value of a pedal / percent fraction of 1.0 (fraction × 65535)."""

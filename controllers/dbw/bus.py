@@ -2,7 +2,7 @@
 
 ``--can-interface`` must be one of python-can's interfaces (``can.interfaces.VALID_INTERFACES``:
 socketcan, pcan, kvaser, vector, virtual, …), ``--can-channel`` a non-empty name, ``--bitrate`` one of the
-standard CAN bit rates. A channel that cannot be opened raises :class:`~twin.hil.errors.BusOpenError`.
+standard CAN bit rates. A channel that cannot be opened raises :class:`~controllers.dbw.errors.BusOpenError`.
 """
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import can
 
-from twin.hil.errors import BusOpenError, HilConfigError
+from controllers.dbw.errors import BusOpenError, HilConfigError
 
 VALID_INTERFACES = tuple(sorted(can.interfaces.VALID_INTERFACES))
 """Interface names python-can knows."""

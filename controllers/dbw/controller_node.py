@@ -14,7 +14,7 @@ from typing import Optional
 
 from controllers.dbw import DbwCommand
 from controllers.longitudinal import LongitudinalConfig, LongitudinalOutput, LongitudinalPD, RangeMeasurement
-from twin.driver import SpeedHoldDriver
+from controllers.driver import SpeedHoldDriver
 
 GRAVITY_MPS2 = 9.81
 

@@ -5,10 +5,10 @@ import can
 import pytest
 
 from controllers.dbw import CmdType, DbwCommand, PedalCommand
-from twin.hil.codec import (brake_from_signals, decode_frame, encode_command, encode_message,
+from controllers.dbw.codec import (brake_from_signals, decode_frame, encode_command, encode_message,
                             steering_from_signals, throttle_from_signals)
-from twin.hil.dbc import load_dbc
-from twin.hil.errors import CanFrameError
+from controllers.dbw.dbc import load_dbc
+from controllers.dbw.errors import CanFrameError
 
 COUNTS = {0x060: 0, 0x062: 0, 0x064: 0}
 

@@ -24,10 +24,10 @@ import numpy as np
 from controllers.longitudinal import RangeMeasurement
 from perception.camera_model import PinholeCamera
 from perception.tracking.tracker import EgoPose
-from twin.hil.bridge import DbwBridge
-from twin.hil.controller_node import BrakeTestController
-from twin.hil.errors import HilConfigError
-from twin.sensors.camera_range import nearest_in_path_range
+from controllers.dbw.bridge import DbwBridge
+from controllers.dbw.controller_node import BrakeTestController
+from controllers.dbw.errors import HilConfigError
+from controllers.range_gate import nearest_in_path_range
 
 
 def camera_from_rig(rig, width_px: int, height_px: int) -> PinholeCamera:
@@ -232,8 +232,8 @@ class VehicleLoop:
 
 def run_vehicle_realtime(loop: VehicleLoop, duration_s: float, period_s: float = 0.02) -> None:
     """The real-time 50 Hz loop (wall clock) until ``duration_s`` or the end of the video."""
-    from twin.hil.bridge import Watchdog
-    from twin.hil.scheduler import Ticker
+    from controllers.dbw.bridge import Watchdog
+    from controllers.dbw.scheduler import Ticker
     ticker = Ticker(period_s)
     t0 = ticker.start()
 

@@ -1,6 +1,6 @@
 """``twin bench can``: period and jitter of the 50 Hz command loop, against a raw baseline in the same run.
 
-Two loops on the same :class:`~twin.hil.scheduler.Ticker` (absolute deadlines on ``time.perf_counter``,
+Two loops on the same :class:`~controllers.dbw.scheduler.Ticker` (absolute deadlines on ``time.perf_counter``,
 sleep until 1 ms before, then spin), one after the other for ``duration_s`` each:
 
 * ``baseline`` — the scheduler alone (nothing sent);
@@ -39,9 +39,9 @@ def bench_can(duration_s: float = 10.0, period_s: float = 0.02, interface: str =
     """Measure both loops for ``duration_s`` each; returns the JSON-ready result (see the module doc)."""
     import can
 
-    from twin.hil.bridge import BridgeConfig, DbwBridge
-    from twin.hil.bus import BusConfig, open_bus
-    from twin.hil.scheduler import Ticker
+    from controllers.dbw.bridge import BridgeConfig, DbwBridge
+    from controllers.dbw.bus import BusConfig, open_bus
+    from controllers.dbw.scheduler import Ticker
     if not (0.1 <= duration_s <= 600.0):
         raise ValueError(f"duration_s={duration_s!r}: allowed range [0.1, 600] s")
     n = int(round(duration_s / period_s)) + 1

@@ -1,0 +1,67 @@
+"""Frame logs (candump ``.log``, Vector ``.asc``, ``.blf``) written with python-can's writers.
+
+A log is written beside its final name (``.NAME.partial.EXT``) and renamed into place when it is closed,
+so an interrupted process never leaves a file that looks complete.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import can
+
+from controllers.dbw.errors import HilConfigError
+
+WRITERS = {".log": can.CanutilsLogWriter, ".asc": can.ASCWriter, ".blf": can.BLFWriter}
+"""Log writer by file extension: candump, Vector ASC, Vector BLF."""
+
+
+def check_log_path(path: Path) -> Path:
+    """Refuse a log file whose extension has no writer (naming the allowed ones)."""
+    path = Path(path)
+    if path.suffix.lower() not in WRITERS:
+        raise HilConfigError(f"--log {str(path)!r}: unknown log format {path.suffix!r}; allowed extensions: "
+                             f"{', '.join(WRITERS)} (candump, ASC, BLF)")
+    return path
+
+
+class FrameLog:
+    """Every frame sent and received, into a python-can log writer chosen by the file's extension.
+
+    Parameters
+    ----------
+    path : Path
+        Final file name (``.log``, ``.asc`` or ``.blf``).
+    channel : str
+        Channel name written with each frame.
+    """
+
+    def __init__(self, path: Path, channel: str = "can0") -> None:
+        self.path = check_log_path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
+        self._writer = WRITERS[self.path.suffix.lower()](str(self._tmp))
+        self.channel = channel
+        self.frames = 0
+
+    def write(self, msg: can.Message, timestamp_s: float, is_rx: bool) -> None:
+        """Log ``msg`` stamped ``timestamp_s`` (s), as received (``is_rx``) or sent."""
+        self._writer.on_message_received(can.Message(
+            timestamp=timestamp_s, arbitration_id=msg.arbitration_id, data=bytes(msg.data), dlc=len(msg.data),
+            is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+            is_error_frame=msg.is_error_frame, is_rx=is_rx, channel=self.channel))
+        self.frames += 1
+
+    def close(self) -> None:
+        """Flush, close and rename the log into place."""
+        if self._writer is None:
+            return
+        self._writer.stop()
+        self._writer = None
+        os.replace(self._tmp, self.path)
+
+    def __enter__(self) -> "FrameLog":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
