@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
+from controllers.common import check_ranges
 from controllers.bicycle import MIN_SPEED_MPS, BicycleParams, sideslip_velocity_for_yaw_rate, steer_for_yaw_rate
 
 STEERING_WHEEL_ANGLE_MAX_RAD = 8.2
@@ -36,11 +37,6 @@ ROAD_WHEEL_ANGLE_MAX_RAD = 0.6
 """Road-wheel steering limit, rad (Dataspeed URDF)."""
 
 
-def _check(owner: str, obj, limits: dict) -> None:
-    for name, (lo, hi) in limits.items():
-        v = getattr(obj, name)
-        if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"{owner} {name}={v!r}: allowed range [{lo}, {hi}]")
 
 
 @dataclass(frozen=True)
@@ -118,7 +114,7 @@ class LateralConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.vehicle, BicycleParams):
             raise ValueError(f"lateral vehicle={self.vehicle!r}: must be a BicycleParams")
-        _check("lateral", self, {"kp": (0.0, 10.0), "kd": (0.0, 10.0), "k_r": (0.0, 10.0),
+        check_ranges("lateral", self, {"kp": (0.0, 10.0), "kd": (0.0, 10.0), "k_r": (0.0, 10.0),
                                  "reference_speed_mps": (MIN_SPEED_MPS, 60.0),
                                  "max_lateral_accel_mps2": (0.1, 12.0),
                                  "max_steering_wheel_angle_rad": (0.01, STEERING_WHEEL_ANGLE_MAX_RAD),

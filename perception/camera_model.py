@@ -112,6 +112,3 @@ def box_corners(center: np.ndarray, dims_hwl: tuple[float, float, float], rotati
     return (rot @ np.vstack([x, y, z])).T + np.asarray(center, dtype=float)
 
 
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to [−π, π)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi

@@ -47,7 +47,7 @@ def _open(can_interface: str, can_channel: str, bitrate: int, dry_run: bool = Fa
 
 def _check_log(log_path):
     from controllers.dbw.errors import HilConfigError
-    from twin.hil.logs import check_log_path
+    from controllers.dbw.frame_log import check_log_path
     if log_path is None:
         return None
     try:

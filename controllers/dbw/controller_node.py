@@ -12,11 +12,10 @@ from __future__ import annotations
 import math
 from typing import Optional
 
+from controllers.common import GRAVITY_MPS2
 from controllers.dbw import DbwCommand
 from controllers.longitudinal import LongitudinalConfig, LongitudinalOutput, LongitudinalPD, RangeMeasurement
 from controllers.driver import SpeedHoldDriver
-
-GRAVITY_MPS2 = 9.81
 
 
 class OdometryRange:

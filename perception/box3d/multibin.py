@@ -27,12 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controllers.common import wrap_angle
+
 TWO_PI = 2.0 * math.pi
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [−π, π) (vectorised :func:`perception.camera_model.wrap_angle`)."""
-    return np.mod(np.asarray(a, dtype=float) + math.pi, TWO_PI) - math.pi
+def _wrap(a) -> np.ndarray:
+    """Angles wrapped to [−π, π), as an array."""
+    return wrap_angle(np.asarray(a, dtype=float))
 
 
 def flip_alpha(alpha_rad):

@@ -44,7 +44,8 @@ from itertools import product
 
 import numpy as np
 
-from perception.camera_model import box_corners, wrap_angle
+from controllers.common import wrap_angle
+from perception.camera_model import box_corners
 
 SIDE_NAMES = ("x_min", "y_min", "x_max", "y_max")
 """Order of the 2D box's sides (and of ``sides_used``)."""

@@ -45,15 +45,10 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from controllers.common import check_ranges
 from perception.camera_model import PinholeCamera
 
 
-def _check(owner: str, obj, limits: dict[str, tuple[float, float]]) -> None:
-    """ValueError naming the first field of ``obj`` that is not a finite number in its closed range."""
-    for name, (lo, hi) in limits.items():
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-            raise ValueError(f"{owner} {name}={v!r}: allowed range [{lo:g}, {hi:g}]")
 
 
 @dataclass(frozen=True)
@@ -136,7 +131,7 @@ class LaneDetectorConfig:
     curvature_prior_std_1pm2: float = 0.01
 
     def __post_init__(self) -> None:
-        _check("lane detector", self, {
+        check_ranges("lane detector", self, {
             "x_min_m": (0.5, 50.0), "x_max_m": (2.0, 100.0), "y_half_range_m": (2.0, 20.0),
             "bev_dx_m": (0.02, 2.0), "pre_blur_px": (0.0, 10.0), "bev_dy_m": (0.005, 0.2), "side_offset_m": (0.05, 1.0),
             "side_width_m": (0.02, 1.0), "min_contrast_dn": (0.0, 255.0), "min_contrast_ratio": (0.0, 10.0),

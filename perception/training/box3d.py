@@ -47,7 +47,8 @@ from perception.box3d.net import (
     crop_boxes,
     normalise_crops,
 )
-from perception.camera_model import PinholeCamera, wrap_angle
+from controllers.common import wrap_angle
+from perception.camera_model import PinholeCamera
 from perception.box3d.multibin import MultiBin, flip_alpha
 
 RANGE_EVAL_M = (5.0, 25.0)

@@ -41,7 +41,7 @@ from controllers.dbw.codec import (brake_from_signals, decode_frame, encode_mess
 from controllers.dbw.dbc import BRAKE_CMD, COMMAND_PERIOD_S, STEERING_CMD, THROTTLE_CMD
 from controllers.dbw.errors import FRAME_ERROR_KINDS, CanFrameError, HilConfigError
 from controllers.dbw.feedback import KPH_PER_MPS
-from twin.hil.logs import FrameLog
+from controllers.dbw.frame_log import FrameLog
 from twin.vehicle.actuation import S_BRAKE, S_BRAKE_REQ, S_THROTTLE
 from twin.vehicle.step import ST_SPEED, ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from twin.artifacts import atomic_output_dir, write_csv, write_json
 from twin.hil.ecu import SUBSYSTEMS, EcuConfig, SimulatedEcu
-from twin.hil.logs import FrameLog
+from controllers.dbw.frame_log import FrameLog
 from controllers.dbw.scheduler import Ticker
 from twin.vehicle.actuation import S_BRAKE
 from twin.vehicle.step import ST_MOUNT_X, ST_SPEED

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 from collections import Counter, defaultdict
 from pathlib import Path
 from typing import Iterable
@@ -16,7 +15,7 @@ import numpy as np
 from twin.artifacts import atomic_output_dir, write_csv, write_json
 from controllers.dbw.codec import decode_frame
 from controllers.dbw.errors import FRAME_ERROR_KINDS, CanFrameError, HilConfigError
-from controllers.dbw.frame_log import WRITERS, FrameLog, check_log_path  # noqa: F401 (re-exported)
+from controllers.dbw.frame_log import WRITERS
 
 LOG = logging.getLogger("twin.hil")
 

@@ -16,7 +16,7 @@ from typing import Optional
 from twin import __version__
 from twin.artifacts import atomic_output_dir, write_csv, write_json
 from controllers.dbw.bridge import DbwBridge, Watchdog
-from twin.hil.logs import FrameLog
+from controllers.dbw.frame_log import FrameLog
 from controllers.dbw.scheduler import Ticker
 
 

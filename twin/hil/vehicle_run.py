@@ -8,7 +8,7 @@ import numpy as np
 
 from twin.artifacts import atomic_output_dir, write_csv, write_json
 from controllers.dbw.controller_node import BrakeTestController
-from twin.hil.logs import FrameLog
+from controllers.dbw.frame_log import FrameLog
 from controllers.dbw.vehicle_mode import FrameSource, VehicleConfig, VehicleLoop, camera_from_rig, run_vehicle_realtime
 
 PERCEPTION_COLUMNS = ("stamp_s", "detections", "tracks", "range_m", "detector_ms", "box3d_ms", "ranging_ms",

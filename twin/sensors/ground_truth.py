@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 
-from perception.camera_model import box_corners, wrap_angle
+from controllers.common import wrap_angle
+from perception.camera_model import box_corners
 from twin.actors import Pedestrians
 from twin.sensors.camera import Camera
 

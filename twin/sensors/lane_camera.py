@@ -20,7 +20,7 @@ from typing import Optional
 
 import numpy as np
 
-from perception.camera_model import wrap_angle
+from controllers.common import wrap_angle
 from perception.lanes.filter import LaneEstimate, LaneFilterConfig, LaneKalman
 from perception.lanes.detector import LaneDetector, LaneDetectorConfig, LaneObservation
 from twin.scene.compose import CameraRig

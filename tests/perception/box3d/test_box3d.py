@@ -16,7 +16,8 @@ from perception.box3d.net import (
     normalise_crops,
 )
 from perception.training.box3d import train_box3d
-from perception.camera_model import PinholeCamera, box_corners, wrap_angle
+from controllers.common import wrap_angle
+from perception.camera_model import PinholeCamera, box_corners
 from perception.errors import WeightsError
 from perception.box3d.multibin import MultiBin
 

@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from perception.camera_model import box_corners, wrap_angle
+from controllers.common import wrap_angle
+from perception.camera_model import box_corners
 from perception.box3d.multibin import MultiBin, flip_alpha
 
 

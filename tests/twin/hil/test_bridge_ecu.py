@@ -12,7 +12,8 @@ from twin.hil.closed_loop import LockStep, run_closed_loop
 from controllers.dbw.codec import decode_frame
 from twin.hil.ecu import EcuConfig, OverrideEvent, SimulatedEcu
 from controllers.dbw.errors import HilConfigError
-from twin.hil.logs import FrameLog, read_log
+from controllers.dbw.frame_log import FrameLog
+from twin.hil.logs import read_log
 from twin.scenarios.braking import BrakeScenario, run_brake
 
 HOLD = DbwCommand(brake=PedalCommand(CmdType.TORQUE, 800.0))

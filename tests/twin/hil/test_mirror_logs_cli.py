@@ -10,7 +10,8 @@ from twin.cli import main
 from controllers.dbw.bridge import DbwBridge
 from controllers.dbw.bus import BusConfig, open_bus
 from controllers.dbw.errors import BusOpenError, HilConfigError
-from twin.hil.logs import FrameLog, decode_log, load_csv, read_log
+from controllers.dbw.frame_log import FrameLog
+from twin.hil.logs import decode_log, load_csv, read_log
 from twin.hil.mirror import run_mirror
 from controllers.dbw.scheduler import Ticker
 from twin.scenarios.braking import BrakeScenario
