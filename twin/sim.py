@@ -19,6 +19,7 @@ from twin.actors import Pedestrians, Props
 from twin.scene.compose import CAR_PREFIX, SceneSpec, build_scene
 from twin.vehicle.actuation import DbwActuation
 from twin.vehicle.step import N_STATE_FIELDS, read_state, vehicle_step
+from twin.vehicle.state import VehicleState
 from twin.vehicle.spec import STEERING_RATIO, WHEELS, VehicleSpec
 from twin.vehicle.tire import D_FZ, N_DIAG, SurfaceParams, cornering_stiffness_n_per_rad, kernel_params, surface
 
@@ -91,6 +92,7 @@ class Twin:
         self._xfrc = self.data.xfrc_applied
         self._qfrc = self.data.qfrc_applied
         self._state = np.zeros(N_STATE_FIELDS)
+        self._state_view = VehicleState(self._state)
         self._state_ix = np.array([self._chassis, self._mount_site, self._bumper_site, self._com_adr,
                                    *self._spin_dofs], dtype=np.int64)
         self._run = self._make_stepper()
@@ -172,6 +174,13 @@ class Twin:
         d = self.data
         read_state(d.xpos, d.xmat, d.site_xpos, d.qvel, self._sd, self._state_ix, self._state)
         return self._state
+
+    def state(self) -> VehicleState:
+        """The car's state as a named view (:class:`~twin.vehicle.state.VehicleState`) of :meth:`read_state`'s
+        array: reused by the next read (``.copy()`` keeps it)."""
+        d = self.data
+        read_state(d.xpos, d.xmat, d.site_xpos, d.qvel, self._sd, self._state_ix, self._state)
+        return self._state_view
 
     # ----------------------------------------------------------------------------- state
     @property
