@@ -1,11 +1,12 @@
-"""The braking test as it runs on the car's computer: the paper's controller fed by the DBW reports.
+"""The braking test's controller: the one place its longitudinal controller and driver are built.
 
-:class:`BrakeTestController` is the controller half of :func:`twin.scenarios.braking.run_brake` without the
-twin: the driver model holds the test speed with the throttle until the nested PD controller brakes
-(:class:`~controllers.longitudinal.LongitudinalPD`), and the speed comes from the reports. The pedestrian
-range comes from a range source: :class:`OdometryRange` (the known start distance minus the distance
-travelled, integrated from the reported speed) in the bridge + ECU closed loop, the camera pipeline in
-vehicle mode.
+:class:`BrakeTestController` is what every braking run drives with — the twin's
+(:func:`twin.scenarios.braking.run_brake`), the bridge + ECU closed loop (:mod:`twin.hil.closed_loop`) and the
+car's computer (vehicle mode): the driver model holds the test speed with the throttle until the nested PD
+controller brakes (:class:`~controllers.longitudinal.LongitudinalPD`). Its inputs are the speed (the twin's
+state or the DBW reports) and a range from a range source: the twin's truth / noisy / camera ranges,
+:class:`OdometryRange` (the known start distance minus the distance travelled, integrated from the reported
+speed) in the closed loop, the camera pipeline in vehicle mode.
 """
 from __future__ import annotations
 
@@ -58,7 +59,8 @@ class BrakeTestController:
     Parameters
     ----------
     cfg : BrakeScenario
-        Test speed, gains, stop distance, derivative source, output type (``ideal`` → TORQUE).
+        Test speed, gains, stop distance, derivative source, output type (``ideal`` → TORQUE), control period
+        (the driver's integration step); any object with those fields.
     wheel_radius_m : float
         Wheel radius turning force into brake torque, m.
     feedforward_fraction : float
@@ -74,8 +76,27 @@ class BrakeTestController:
         self.onset_s: Optional[float] = None
         self.last: Optional[LongitudinalOutput] = None
 
-    def update(self, time_s: float, speed_mps: float, measurement: Optional[RangeMeasurement]) -> DbwCommand:
-        """This tick's command from the reported speed (m/s) and the latest range."""
+    def update(self, time_s: float, speed_mps: float, measurement: Optional[RangeMeasurement],
+               steering_wheel_angle_rad: float = 0.0) -> DbwCommand:
+        """This tick's command.
+
+        Parameters
+        ----------
+        time_s : float
+            Controller clock, s.
+        speed_mps : float
+            Forward speed (the twin's or the reported one), m/s.
+        measurement : RangeMeasurement or None
+            The latest range to the pedestrian (None: none yet).
+        steering_wheel_angle_rad : float
+            Steering-wheel angle to send along (a lane keeper's), rad; the braking test itself does not steer.
+
+        Returns
+        -------
+        DbwCommand
+            Brake from the PD controller; throttle from the driver until the first brake, then the controller's.
+            :attr:`last` keeps the controller's output (reference speed, force) of this tick.
+        """
         out = self.ctl.update(measurement, speed_mps, time_s)
         self.last = out
         if out.braking:
@@ -84,4 +105,4 @@ class BrakeTestController:
                 self.onset_s = time_s
         throttle = (self.driver.update(speed_mps, self.cfg.control_period_s) if self.driver.active
                     else out.command.throttle)
-        return DbwCommand(brake=out.command.brake, throttle=throttle)
+        return DbwCommand(brake=out.command.brake, throttle=throttle, steering_wheel_angle_rad=steering_wheel_angle_rad)

@@ -18,19 +18,22 @@ from typing import Callable, Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from controllers.common import wrap_angle
 from controllers.dbw import CmdType, DbwCommand
-from controllers.longitudinal import LongitudinalConfig, LongitudinalPD
-from controllers.driver import SpeedHoldDriver
+from controllers.dbw.controller_node import BrakeTestController, speed_hold_feedforward
+from controllers.lateral import LateralConfig, LateralController, LateralMeasurement
+from controllers.longitudinal import RangeMeasurement
+from twin.loop import STOPPED_SPEED_MPS, LoopResult, Rates, Standstill, Task, passed, run_loop
+from twin.scenarios.camera_loop import CameraLoop, camera_pedestrian
 from twin.scene.compose import PedestrianPlacement, SceneSpec
 from twin.scene.pedestrian import Motion
 from twin.scene.road import RoadSpec
+from twin.sensors.camera_range import CameraRangeParams
 from twin.sensors.range import NoisyRange, NoisyRangeParams, TruthRange
 from twin.sim import Twin, TwinConfig
 from twin.validation import check_rate_multiples
-from twin.vehicle.actuation import S_BRAKE, S_BRAKE_REQ, S_THROTTLE
 from twin.vehicle.spec import LENGTH_M, WIDTH_M
-from twin.vehicle.step import (ST_BUMPER_X, ST_CHASSIS_X, ST_CHASSIS_Y, ST_MOUNT_X, ST_MOUNT_Y, ST_PITCH, ST_SPEED,
-                               ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR, ST_YAW)
+from twin.vehicle.state import VehicleState
 
 TRACE_COLUMNS = (
     "time_s", "position_m", "speed_mps", "accel_mps2", "gap_m", "measured_gap_m", "measurement_stamp_s",
@@ -47,8 +50,10 @@ CURVE_LEAD_IN_M = 60.0
 LATERAL_HOLD_SPEED_MPS = 1.0
 """Below this speed the lane keeper holds its last steering angle (a stopping car cannot steer itself back), m/s."""
 
-STOPPED_SPEED_MPS = 0.02
-"""Speed below which the car counts as stopped, m/s."""
+STANDSTILL_HOLD_S = 1.0
+"""A braking run ends this long after the car stopped, s."""
+CONTACT_CHECK_GAP_M = 1.0
+"""Bumper gaps below which the footprints are tested for contact each trace tick, m."""
 
 
 class BrakeScenario(BaseModel):
@@ -106,7 +111,6 @@ def scene_for(cfg: BrakeScenario) -> TwinConfig:
     else:
         road = RoadSpec(length_m=length, start_x_m=-50.0)
     if cfg.perception == "camera":
-        from twin.scenarios.camera_loop import camera_pedestrian
         ped = camera_pedestrian(cfg.pedestrian_distance_m, 0.0, cfg.seed)
     else:
         ped = PedestrianPlacement(cfg.pedestrian_distance_m, 0.0)
@@ -159,6 +163,235 @@ def footprints_overlap(car_xy, car_yaw: float, ped_xy, ped_depth: float, ped_wid
     return True
 
 
+# ------------------------------------------------------------------------------------------ the pedestrian
+@dataclass(frozen=True)
+class PlacedPedestrian:
+    """Where :func:`place_pedestrian` stood the run's pedestrian (world frame)."""
+
+    x_m: float
+    """World x of the pedestrian's centre, m."""
+    y_m: float
+    """World y of the pedestrian's centre, m."""
+    road_yaw_rad: float
+    """Heading of the road at the pedestrian, rad: the axis of the footprint's depth."""
+    s_m: float
+    """Arc length of the pedestrian along a curved road, m (NaN on a straight road: gaps there are in x)."""
+    width_m: float
+    """Width of the collision footprint (ISO 19206-2 target), m."""
+    depth_m: float
+    """Depth of the collision footprint, m."""
+
+
+def place_pedestrian(twin: Twin, cfg: BrakeScenario) -> PlacedPedestrian:
+    """Stand the scenario's pedestrian ``cfg.pedestrian_distance_m`` ahead of the sensor mount of the (reset) car.
+
+    Along the road: on a curved road the distance is arc length. In the car's path (``pedestrian_in_path``) the
+    pedestrian stands on the lane centre, otherwise in line with the sensor mount. A camera run's pedestrian
+    faces the car (its looks come from :func:`~twin.scenarios.camera_loop.camera_pedestrian` in the scene);
+    the others face along the road. Used by every braking run: :func:`run_brake` and the bridge + ECU closed
+    loop (:func:`twin.hil.closed_loop.run_closed_loop`).
+    """
+    mount0 = twin.mount_pos()
+    road = twin.config.scene.road
+    s_ped = math.nan
+    road_yaw = 0.0
+    if road.kind == "curved":
+        s_mount0, lat_mount0 = road.to_road(float(mount0[0]), float(mount0[1]))
+        s_ped = s_mount0 + cfg.pedestrian_distance_m
+        px, py, road_yaw = road.point(s_ped, 0.0 if cfg.pedestrian_in_path else lat_mount0)
+        ped_x, ped_y, road_yaw = float(px), float(py), float(road_yaw)
+    else:
+        ped_x = float(mount0[0] + cfg.pedestrian_distance_m)
+        ped_y = 0.0 if cfg.pedestrian_in_path else float(mount0[1])
+    heading = road_yaw + (math.pi if cfg.perception == "camera" else 0.0)
+    twin.pedestrians.set_motion(0, Motion(start=(ped_x, ped_y), heading_rad=heading))
+    twin.pedestrians.update(0.0)
+    _, width, depth = twin.pedestrians.target_dims(0)
+    return PlacedPedestrian(ped_x, ped_y, road_yaw, s_ped, width, depth)
+
+
+def brake_test_controller(twin: Twin, cfg: BrakeScenario) -> BrakeTestController:
+    """The braking test's controller and driver for this car: :class:`BrakeTestController` with the twin's
+    wheel radius and the speed-holding feed-forward of its drag and rolling resistance."""
+    veh = twin.config.vehicle
+    ff = speed_hold_feedforward(cfg.speed_mps, twin.total_mass_kg, twin.wheel_radius_m, veh.aero.drag_coeff_n_s2_m2,
+                                veh.tire.rolling_resistance, veh.powertrain.max_wheel_torque_nm, cfg.ideal)
+    return BrakeTestController(cfg, twin.wheel_radius_m, ff)
+
+
+def range_source(cfg: BrakeScenario, twin: Twin, pedestrian: PlacedPedestrian, models=None, video_path=None,
+                 ground_truth: bool = True):
+    """The scenario's range source: ``(sensor, camera)``.
+
+    ``sensor.poll(time_s, true_gap_m)`` returns the latest :class:`~controllers.longitudinal.RangeMeasurement`
+    (or None); ``camera`` is the :class:`~twin.scenarios.camera_loop.CameraLoop` that owns the camera sensor
+    (``perception="camera"``; None otherwise).
+    """
+    if cfg.perception == "camera":
+        camera = CameraLoop(twin, pedestrian.x_m, cfg.seed,
+                            CameraRangeParams(rate_hz=cfg.camera_hz, latency=cfg.latency,
+                                              fixed_latency_s=cfg.fixed_latency_s),
+                            tracker=cfg.tracker, models=models, video_path=video_path, ground_truth=ground_truth)
+        return camera.sensor, camera
+    if cfg.perception == "noisy":
+        return NoisyRange(NoisyRangeParams(), seed=cfg.seed), None
+    return TruthRange(), None
+
+
+# ------------------------------------------------------------------------------------------ the run's hooks
+class LaneKeeper:
+    """The optional lane keeper of a braking run (``lateral="keep"``): lane pose from the road, steering from
+    :class:`~controllers.lateral.LateralController`; below :data:`LATERAL_HOLD_SPEED_MPS` it holds its angle."""
+
+    def __init__(self, twin: Twin, control_period_s: float) -> None:
+        self.twin = twin
+        self.road = twin.config.scene.road
+        self.curved = self.road.kind == "curved"
+        self.ctl = LateralController(LateralConfig(vehicle=twin.bicycle_params(), control_period_s=control_period_s))
+        self.offset_m = math.nan
+        self.lane_yaw_rad = 0.0
+        self.curvature_1pm = 0.0
+        self.steering_wheel_angle_rad = 0.0
+
+    def sense(self, state: VehicleState, s_hint_m: float) -> None:
+        """The chassis' lane offset (m), the lane's heading (rad) and curvature (1/m) there."""
+        road = self.road
+        s_c, self.offset_m = road.to_road(state.chassis_x_m, state.chassis_y_m, s_hint_m)
+        self.lane_yaw_rad = float(road.centre_pose(s_c)[2])
+        self.curvature_1pm = road.curvature_1pm if (self.curved and s_c > road.lead_in_m) else 0.0
+
+    def steer(self, time_s: float, state: VehicleState) -> float:
+        """This control tick's steering-wheel angle, rad."""
+        speed = state.speed_mps
+        if speed >= LATERAL_HOLD_SPEED_MPS:
+            meas = LateralMeasurement(self.offset_m, wrap_angle(state.yaw_rad - self.lane_yaw_rad),
+                                      self.curvature_1pm, time_s)
+            self.steering_wheel_angle_rad = self.ctl.update(meas, speed, self.twin.yaw_rate_rad_s,
+                                                            time_s=time_s).steering_wheel_angle_rad
+        return self.steering_wheel_angle_rad
+
+
+class BrakeTask(Task):
+    """The hooks of one braking run (:data:`TRACE_COLUMNS`), for :func:`twin.loop.run_loop`.
+
+    Parameters
+    ----------
+    twin : Twin
+        The reset twin, pedestrian placed.
+    cfg : BrakeScenario
+        The scenario.
+    pedestrian : PlacedPedestrian
+        Where the pedestrian stands (:func:`place_pedestrian`).
+    controller : BrakeTestController
+        Speed hold, then the nested PD brake controller (:func:`brake_test_controller`).
+    sensor : range source
+        ``poll(time_s, true_gap_m) -> RangeMeasurement or None`` (:func:`range_source`).
+    lane_keeper : LaneKeeper or None
+        Steers the car along the lane (``lateral="keep"``).
+    on_command : callable or None
+        ``on_command(time_s, command)`` after every command the twin applies.
+    camera : CameraLoop or None
+        Closed with the run.
+    """
+
+    columns = TRACE_COLUMNS
+
+    def __init__(self, twin: Twin, cfg: BrakeScenario, pedestrian: PlacedPedestrian, controller: BrakeTestController,
+                 sensor, lane_keeper: Optional[LaneKeeper] = None,
+                 on_command: Optional[Callable[[float, DbwCommand], None]] = None, camera=None) -> None:
+        self.twin, self.cfg, self.ped, self.node, self.sensor = twin, cfg, pedestrian, controller, sensor
+        self.lane, self.on_command, self.camera = lane_keeper, on_command, camera
+        self.act_state = twin.actuation
+        self.road = twin.config.scene.road
+        self.curved = self.road.kind == "curved"
+        self.half_depth_m = 0.5 * pedestrian.depth_m
+        mount0 = twin.mount_pos()
+        self.x_mount0_m = float(mount0[0])
+        self.s_hint_m = self.road.to_road(float(mount0[0]), float(mount0[1]))[0] if self.curved else 0.0
+        self.standstill = Standstill(STANDSTILL_HOLD_S, STOPPED_SPEED_MPS)
+        self.gap_m = self.bumper_gap_m = math.nan
+        self.measured_m = self.stamp_s = math.nan
+        self.brake_pedal = self.throttle_pedal = 0.0
+        self.collision, self.impact_speed_mps, self.contact_time_s = False, 0.0, None
+        self.sensor_s = self.control_s = 0.0
+
+    def sense(self, time_s: float, state: VehicleState) -> None:
+        """Gaps along the road (mount → pedestrian centre, bumper → near face) and the lane pose."""
+        ped = self.ped
+        if self.curved:
+            road = self.road
+            self.s_hint_m, _ = road.to_road(state.mount_x_m, state.mount_y_m, self.s_hint_m)
+            self.gap_m = ped.s_m - self.s_hint_m
+            bumper = self.twin.bumper_pos()
+            self.bumper_gap_m = (ped.s_m - self.half_depth_m
+                                 - road.to_road(float(bumper[0]), float(bumper[1]), self.s_hint_m)[0])
+        else:
+            self.gap_m = ped.x_m - state.mount_x_m
+            self.bumper_gap_m = ped.x_m - self.half_depth_m - state.bumper_x_m
+        if self.lane is not None:
+            self.lane.sense(state, self.s_hint_m)
+
+    def act(self, time_s: float, state: VehicleState) -> None:
+        """Range → controller (and lane keeper) → the DBW command."""
+        c0 = time.perf_counter()
+        meas: Optional[RangeMeasurement] = self.sensor.poll(time_s, self.gap_m)
+        c1 = time.perf_counter()
+        self.sensor_s += c1 - c0
+        if meas is not None:
+            self.measured_m, self.stamp_s = meas.distance_m, meas.stamp_s
+        steer = self.lane.steer(time_s, state) if self.lane is not None else 0.0
+        cmd = self.node.update(time_s, state.speed_mps, meas, steer)
+        self.control_s += time.perf_counter() - c1
+        self.twin.command(cmd)
+        if self.on_command is not None:
+            self.on_command(time_s, cmd)
+        self.brake_pedal = cmd.brake.value if cmd.brake.cmd_type == CmdType.PEDAL else 0.0
+        self.throttle_pedal = cmd.throttle.value if cmd.throttle.cmd_type == CmdType.PEDAL else 0.0
+
+    def record(self, time_s: float, state: VehicleState) -> tuple:
+        """One row of :data:`TRACE_COLUMNS` (``accel_mps2`` is filled in after the run)."""
+        out, act, lane = self.node.last, self.act_state, self.lane
+        return (time_s, state.mount_x_m - self.x_mount0_m, state.speed_mps, math.nan, self.gap_m, self.measured_m,
+                self.stamp_s, self.bumper_gap_m, out.reference_speed_mps, out.force_n, self.brake_pedal,
+                act.brake_request_nm, act.brake_torque_nm, self.throttle_pedal, act.throttle_fraction,
+                state.pitch_rad, *state.wheel_speeds_rad_s,
+                lane.offset_m if lane is not None else math.nan,
+                lane.steering_wheel_angle_rad if lane is not None else 0.0)
+
+    def end(self, time_s: float, state: VehicleState) -> Optional[str]:
+        """Contact with the pedestrian (footprints overlap), 1 s of standstill, or the car passed them."""
+        if self.bumper_gap_m < CONTACT_CHECK_GAP_M:
+            yaw = state.yaw_rad
+            off = self.twin.body_centre_offset_m
+            centre = (state.chassis_x_m + off * math.cos(yaw), state.chassis_y_m + off * math.sin(yaw))
+            ped = self.ped
+            if footprints_overlap(centre, yaw, (ped.x_m, ped.y_m), ped.depth_m, ped.width_m, ped.road_yaw_rad):
+                self.collision, self.impact_speed_mps, self.contact_time_s = True, abs(state.speed_mps), time_s
+                return "collision"
+        return self.standstill(time_s, state.speed_mps) or passed(self.gap_m, LENGTH_M)
+
+    def close(self) -> None:
+        """Release the camera (renderer, video)."""
+        if self.camera is not None:
+            self.camera.close()
+
+    def result(self, loop: LoopResult, wall_time_s: float) -> BrakeRun:
+        """The :class:`BrakeRun` of the finished loop (acceleration from the speed trace)."""
+        cfg, twin = self.cfg, self.twin
+        trace = loop.trace
+        trace[:, TRACE_COLUMNS.index("accel_mps2")] = (
+            np.gradient(trace[:, TRACE_COLUMNS.index("speed_mps")], cfg.trace_period_s) if loop.ticks > 1 else 0.0)
+        stages = {"physics_s": loop.physics_wall_s, "sensor_s": self.sensor_s, "control_s": self.control_s}
+        return BrakeRun(cfg, trace, (self.ped.x_m, self.ped.y_m), self.node.onset_s, self.standstill.stop_time_s,
+                        self.collision, self.impact_speed_mps, self.contact_time_s, loop.end_reason, wall_time_s,
+                        twin.total_mass_kg, twin.effective_mass_kg, self.camera, stages)
+
+
+def brake_rates(cfg: BrakeScenario) -> Rates:
+    """The run loop's rates of a braking run (physics step, trace period, control period)."""
+    return Rates(cfg.timestep_s, cfg.trace_period_s, cfg.control_period_s)
+
+
 def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, video_path=None,
               ground_truth: bool = True, on_command: Optional[Callable[[float, DbwCommand], None]] = None
               ) -> BrakeRun:
@@ -171,146 +404,14 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
     """
     twin = twin or Twin(scene_for(cfg))
     wall0 = time.perf_counter()
+    rates = brake_rates(cfg)
     if abs(twin.dt - cfg.timestep_s) > 1e-12:
         raise ValueError(f"twin timestep {twin.dt} differs from timestep_s={cfg.timestep_s}")
     twin.reset(speed_mps=cfg.speed_mps)
-    mount0 = twin.mount_pos()
-    road = twin.config.scene.road
-    curved = road.kind == "curved"
-    road_yaw = 0.0
-    if curved:
-        # distances run along the road: the pedestrian stands the given arc length ahead of the mount
-        s_mount0, lat_mount0 = road.to_road(float(mount0[0]), float(mount0[1]))
-        s_ped = s_mount0 + cfg.pedestrian_distance_m
-        px, py, road_yaw = road.point(s_ped, 0.0 if cfg.pedestrian_in_path else lat_mount0)
-        ped_x, ped_y, road_yaw = float(px), float(py), float(road_yaw)
-    else:
-        ped_x = float(mount0[0] + cfg.pedestrian_distance_m)
-        ped_y = 0.0 if cfg.pedestrian_in_path else float(mount0[1])
-    heading = road_yaw + (math.pi if cfg.perception == "camera" else 0.0)
-    twin.pedestrians.set_motion(0, Motion(start=(ped_x, ped_y), heading_rad=heading))
-    twin.pedestrians.update(0.0)
-    _, ped_width, ped_depth = twin.pedestrians.target_dims(0)
-
-    ctl = LongitudinalPD(LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,
-                                            wheel_radius_m=twin.wheel_radius_m, derivative=cfg.derivative,
-                                            output="torque" if cfg.ideal else "pedal"))
-    lateral = None
-    if cfg.lateral == "keep":
-        from controllers.lateral import LateralConfig, LateralController, LateralMeasurement
-        lateral = LateralController(LateralConfig(vehicle=twin.bicycle_params(), control_period_s=cfg.control_period_s))
-    steer = 0.0
-    lane_off = math.nan
-    s_hint = road.to_road(float(mount0[0]), float(mount0[1]))[0] if curved else 0.0
-    loop = None
-    if cfg.perception == "camera":
-        from twin.scenarios.camera_loop import CameraLoop
-        from twin.sensors.camera_range import CameraRangeParams
-        loop = CameraLoop(twin, ped_x, cfg.seed, CameraRangeParams(rate_hz=cfg.camera_hz, latency=cfg.latency,
-                                                                   fixed_latency_s=cfg.fixed_latency_s),
-                          tracker=cfg.tracker, models=models, video_path=video_path, ground_truth=ground_truth)
-        sensor = loop.sensor
-    elif cfg.perception == "noisy":
-        sensor = NoisyRange(NoisyRangeParams(), seed=cfg.seed)
-    else:
-        sensor = TruthRange()
-    veh = twin.config.vehicle
-    resist_n = (0.0 if cfg.ideal else veh.aero.drag_coeff_n_s2_m2 * cfg.speed_mps ** 2
-                + veh.tire.rolling_resistance * twin.total_mass_kg * 9.81)
-    ff = resist_n * twin.wheel_radius_m / veh.powertrain.max_wheel_torque_nm
-    driver = SpeedHoldDriver(cfg.speed_mps, feedforward_fraction=ff)
-
-    steps_per_trace = int(round(cfg.trace_period_s / cfg.timestep_s))
-    traces_per_control = int(round(cfg.control_period_s / cfg.trace_period_s))
-    n_max = int(math.ceil(cfg.max_time_s / cfg.trace_period_s)) + 1
-    rows = np.full((n_max, len(TRACE_COLUMNS)), np.nan)
-    act = twin.actuation
-    onset = stop_t = contact_t = None
-    collision = False
-    impact = 0.0
-    end_reason = "timeout"
-    out = None
-    measured = stamp = math.nan
-    pedal = throttle_pedal = 0.0
-    n = 0
-    x_mount0 = float(mount0[0])
-    half_depth = 0.5 * ped_depth
-    state = twin.read_state()
-    sensor_s = control_s = physics_s = 0.0
-    while True:
-        t = twin.time_s
-        speed = state[ST_SPEED]
-        if curved:
-            s_hint, _ = road.to_road(state[ST_MOUNT_X], state[ST_MOUNT_Y], s_hint)
-            gap = s_ped - s_hint
-        else:
-            gap = ped_x - state[ST_MOUNT_X]
-        if lateral is not None:
-            s_c, lane_off = road.to_road(state[ST_CHASSIS_X], state[ST_CHASSIS_Y], s_hint)
-            lane_yaw = road.centre_pose(s_c)[2]
-            lane_k = road.curvature_1pm if (curved and s_c > road.lead_in_m) else 0.0
-        if n % traces_per_control == 0:
-            c0 = time.perf_counter()
-            meas = sensor.poll(t, gap)
-            c1 = time.perf_counter()
-            sensor_s += c1 - c0
-            if meas is not None:
-                measured, stamp = meas.distance_m, meas.stamp_s
-            out = ctl.update(meas, speed, t)
-            control_s += time.perf_counter() - c1
-            if out.braking:
-                driver.release()
-                if onset is None:
-                    onset = t
-            throttle = driver.update(speed, cfg.control_period_s) if driver.active else out.command.throttle
-            if lateral is not None and speed >= LATERAL_HOLD_SPEED_MPS:
-                dh = (state[ST_YAW] - float(lane_yaw) + math.pi) % (2.0 * math.pi) - math.pi
-                steer = lateral.update(LateralMeasurement(lane_off, dh, lane_k, t), speed, twin.yaw_rate_rad_s,
-                                       time_s=t).steering_wheel_angle_rad
-            cmd = DbwCommand(brake=out.command.brake, throttle=throttle, steering_wheel_angle_rad=steer)
-            twin.command(cmd)
-            if on_command is not None:
-                on_command(t, cmd)
-            pedal = cmd.brake.value if cmd.brake.cmd_type == CmdType.PEDAL else 0.0
-            throttle_pedal = cmd.throttle.value if cmd.throttle.cmd_type == CmdType.PEDAL else 0.0
-        if curved:
-            bumper = twin.bumper_pos()
-            bumper_gap = s_ped - half_depth - road.to_road(float(bumper[0]), float(bumper[1]), s_hint)[0]
-        else:
-            bumper_gap = ped_x - half_depth - state[ST_BUMPER_X]
-        act_state = act.state
-        rows[n] = (t, state[ST_MOUNT_X] - x_mount0, speed, math.nan, gap, measured, stamp, bumper_gap,
-                   out.reference_speed_mps, out.force_n, pedal, act_state[S_BRAKE_REQ], act_state[S_BRAKE],
-                   throttle_pedal, act_state[S_THROTTLE], state[ST_PITCH], state[ST_WHEEL_FL],
-                   state[ST_WHEEL_FR], state[ST_WHEEL_RL], state[ST_WHEEL_RR], lane_off, steer)
-        n += 1
-        if bumper_gap < 1.0:
-            yaw = state[ST_YAW]
-            off = twin.body_centre_offset_m
-            centre = (state[ST_CHASSIS_X] + off * math.cos(yaw), state[ST_CHASSIS_Y] + off * math.sin(yaw))
-            if footprints_overlap(centre, yaw, (ped_x, ped_y), ped_depth, ped_width, road_yaw):
-                collision, impact, contact_t, end_reason = True, abs(speed), t, "collision"
-                break
-        if stop_t is None and t > 0.0 and abs(speed) < STOPPED_SPEED_MPS:
-            stop_t = t
-        if stop_t is not None and t - stop_t >= 1.0:
-            end_reason = "stopped"
-            break
-        if gap < -LENGTH_M:
-            end_reason = "passed"
-            break
-        if n >= n_max:
-            break
-        p0 = time.perf_counter()
-        twin.step(steps_per_trace)
-        physics_s += time.perf_counter() - p0
-        state = twin.read_state()
-    if loop is not None:
-        loop.close()
-    trace = rows[:n]
-    speed_col = trace[:, TRACE_COLUMNS.index("speed_mps")]
-    trace[:, TRACE_COLUMNS.index("accel_mps2")] = (np.gradient(speed_col, cfg.trace_period_s)
-                                                   if n > 1 else 0.0)
-    stages = {"physics_s": physics_s, "sensor_s": sensor_s, "control_s": control_s}
-    return BrakeRun(cfg, trace, (ped_x, ped_y), onset, stop_t, collision, impact, contact_t, end_reason,
-                    time.perf_counter() - wall0, twin.total_mass_kg, twin.effective_mass_kg, loop, stages)
+    pedestrian = place_pedestrian(twin, cfg)
+    controller = brake_test_controller(twin, cfg)
+    lane_keeper = LaneKeeper(twin, cfg.control_period_s) if cfg.lateral == "keep" else None
+    sensor, camera = range_source(cfg, twin, pedestrian, models, video_path, ground_truth)
+    task = BrakeTask(twin, cfg, pedestrian, controller, sensor, lane_keeper, on_command, camera)
+    loop = run_loop(twin, rates, task, cfg.max_time_s)
+    return task.result(loop, time.perf_counter() - wall0)

@@ -5,13 +5,17 @@
 truth (the pedestrian's visible box from a segmentation render, the true gap at the frame's time) and
 optionally writes an annotated ``video.mp4``. Sensor noise (Gaussian, ``NOISE_DN``) is drawn from the
 run's seed, and so are the pedestrian's looks (:func:`camera_pedestrian`), so a seed fixes the run.
+
+This module knows nothing of the braking scenario: :mod:`twin.scenarios.braking` imports it (one way).
 """
 from __future__ import annotations
 
 import math
 import statistics
+import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from perception.tracking.tracker import EgoPose
@@ -21,8 +25,7 @@ from twin.sensors.camera import Camera, add_sensor_noise
 from twin.sensors.camera_range import CameraRange, CameraRangeParams, FrameRecord
 from twin.sensors.ground_truth import pedestrian_labels
 from twin.sensors.overlay import annotate_frame
-from twin.vehicle.actuation import S_BRAKE_REQ
-from twin.vehicle.step import ST_CHASSIS_X, ST_CHASSIS_Y, ST_MOUNT_X, ST_SPEED, ST_YAW
+from twin.sensors.perception import make_box3d, make_detector, make_pipeline
 
 NOISE_DN = 2.0
 """Std of the Gaussian sensor noise added to every frame, digital numbers (0–255)."""
@@ -62,7 +65,6 @@ class CameraLoop:
 
     def __init__(self, twin, ped_x_m: float, seed: int, params: CameraRangeParams, tracker: bool = True,
                  models=None, video_path: Path | None = None, ground_truth: bool = True) -> None:
-        from twin.sensors.perception import make_box3d, make_detector, make_pipeline
         self.twin, self.ped_x_m, self.ground_truth = twin, float(ped_x_m), ground_truth
         rig = twin.config.scene.camera
         self.cam = Camera(twin.model, twin.data, rig.width_px, rig.height_px, twin.pedestrians.geom_owner)
@@ -76,26 +78,23 @@ class CameraLoop:
         self.render_ms: list[float] = []
         self._writer = None
         if video_path is not None:
-            import cv2
             self._writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), params.rate_hz,
                                            (rig.width_px, rig.height_px))
         self.sensor = CameraRange(self.pipeline, render=self._render, pose=self._pose, mount_x_m=self.mount_x_m,
                                   params=params, on_frame=self._on_frame)
 
     def _render(self) -> np.ndarray:
-        import time
         t0 = time.perf_counter()
         rgb = self.cam.render_rgb()
         self.render_ms.append(1e3 * (time.perf_counter() - t0))
         return add_sensor_noise(rgb, self._noise, NOISE_DN)
 
     def _pose(self) -> EgoPose:
-        s = self.twin.read_state()
-        return EgoPose(float(s[ST_CHASSIS_X]), float(s[ST_CHASSIS_Y]), float(s[ST_YAW]), float(s[ST_SPEED]))
+        s = self.twin.state()
+        return EgoPose(s.chassis_x_m, s.chassis_y_m, s.yaw_rad, s.speed_mps)
 
     def _on_frame(self, rec: FrameRecord) -> None:
-        state = self.twin.read_state()
-        true_gap = self.ped_x_m - float(state[ST_MOUNT_X])
+        true_gap = self.ped_x_m - self.twin.state().mount_x_m
         gt_box, best_iou = None, 0.0
         if self.ground_truth:
             labels = pedestrian_labels(self.cam, self.twin.pedestrians, rec.stamp_s, full_silhouettes=False)
@@ -123,7 +122,7 @@ class CameraLoop:
             target = f"track {m.distance_m:5.1f} m  rate {m.range_rate_mps:+.1f} m/s"
         else:
             target = f"range {m.distance_m:5.1f} m"
-        brake_nm = float(self.twin.actuation.state[S_BRAKE_REQ])
+        brake_nm = self.twin.actuation.brake_request_nm
         return annotate_frame(rec.rgb, gt_box, rec.result.observations,
                               (f"t {rec.stamp_s:5.2f} s   true gap {true_gap:5.1f} m", target,
                                f"brake cmd {brake_nm:6.0f} N.m"))
