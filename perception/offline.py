@@ -11,10 +11,10 @@ Import this module (or call :func:`configure_ultralytics`) before ``import ultra
 
 :func:`preload_triton` imports triton (torch's compiler back end, which bundles its own LLVM) *now*.
 With this machine's torch build, triton loaded after Mesa's EGL driver (which loads another LLVM —
-``import mujoco`` / ``dm_control`` with ``MUJOCO_GL=egl`` is enough) crashes the process with a
-segmentation fault; loaded before, both work. ``torchvision.ops``, ``torch._dynamo`` and ultralytics'
-predict path import triton lazily, so the twin calls :func:`preload_triton` first thing in
-``twin/__init__.py``, before MuJoCo is imported (about 0.6 s, only where triton is installed).
+``import dm_control`` with ``MUJOCO_GL=egl`` or the first ``mujoco.Renderer`` is enough) crashes the
+process with a segmentation fault; loaded before, both work. ``torchvision.ops``, ``torch._dynamo`` and
+ultralytics' predict path import triton lazily, so the twin calls :func:`preload_triton` right before
+``mujoco`` or ``dm_control`` is first imported (:mod:`twin.gl`; only where triton is installed).
 """
 from __future__ import annotations
 
