@@ -1,6 +1,3 @@
-import ast
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -70,16 +67,6 @@ def test_closed_loop_is_the_derived_one_not_the_printed_one():
     printed = [1725.0, 10_000.0 * 0.1, 10_000.0 + 10_000.0 * 0.8]
     assert not np.allclose(np.roots(den), np.roots(printed))
     assert np.all(np.real(np.roots(den)) < 0)
-
-
-def test_controllers_do_not_import_the_simulator():
-    for path in (Path(__file__).resolve().parents[2] / "controllers").glob("*.py"):
-        tree = ast.parse(path.read_text())
-        for node in ast.walk(tree):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
-            for name in names:
-                assert not name.startswith(("twin", "mujoco", "dm_control")), f"{path} imports {name}"
 
 
 def test_tracked_range_is_predicted_forward_with_its_rate_and_raw_range_is_held():

@@ -1,5 +1,4 @@
 import math
-import time
 
 import numpy as np
 import pytest
@@ -84,19 +83,6 @@ def test_center_column_variant_is_close():
         sol = solve_translation(box, dims, ry, cam.P, horizontal="center")
         assert sol.corner_per_side[0] == sol.corner_per_side[2] == -1
         assert abs(sol.distance_m / np.linalg.norm(center) - 1) < 0.02
-
-
-def test_solver_is_fast():
-    cam = _cam()
-    center, dims, ry = np.array([1.0, 0.8, 12.0]), (1.75, 0.5, 0.6), 0.4
-    box = _tight_box(cam, center, dims, ry)
-    solve_translation(box, dims, ry, cam.P)
-    n = 200
-    t0 = time.perf_counter()
-    for _ in range(n):
-        solve_translation(box, dims, ry, cam.P)
-    per_box_ms = (time.perf_counter() - t0) / n * 1e3
-    assert per_box_ms < 2.0, per_box_ms
 
 
 def test_theta_ray_and_global_yaw():

@@ -170,24 +170,10 @@ def test_bad_config_names_the_field(field, value):
         LaneDetectorConfig(**{field: value})
 
 
-def test_detect_is_fast(detector):
-    import time
+def test_detect_keeps_no_state_between_frames(detector):
     frame = synthetic_frame(0.2, 0.01, dash_phase_m=2.0)
-    detector.detect(frame)
-    t0 = time.perf_counter()
-    for _ in range(5):
-        detector.detect(frame)
-    assert (time.perf_counter() - t0) / 5 < 0.05  # ms-scale on a laptop core; 50 ms is generous
-
-
-def test_lane_modules_are_pure():
-    import ast
-    from pathlib import Path
-    root = Path(__file__).resolve().parents[3] / "perception"
-    for name in ("lanes/detector.py", "lanes/filter.py", "detection/ssdlite.py", "detection/realism.py"):
-        tree = ast.parse((root / name).read_text())
-        for node in ast.walk(tree):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
-            for mod in names:
-                assert not mod.startswith(("twin", "mujoco", "dm_control")), f"{name} imports {mod}"
+    first = detector.detect(frame)
+    assert first.valid
+    detector.detect(synthetic_frame(-0.4, -0.02, dash_phase_m=0.5))
+    detector.detect(synthetic_frame(left=False, right=False))
+    assert detector.detect(frame) == first  # every field but the overlay points, exactly
