@@ -1,4 +1,5 @@
 """The MJCF model: it loads, steps cleanly, and matches its model card."""
+import math
 from pathlib import Path
 
 import mujoco
@@ -84,11 +85,22 @@ def test_whole_car_yaw_inertia_about_its_com():
 def test_braking_pitches_nose_down_and_loads_the_front(paper_twin):
     from controllers.dbw import CmdType, DbwCommand, PedalCommand
     tw = paper_twin
+    front, rear = (tw.model.site(f"{CAR_PREFIX}{end}_bumper").id for end in ("front", "rear"))
+
+    def bumper_heights():
+        xyz = tw.data.site_xpos
+        return xyz[front, 2], xyz[rear, 2], float(np.linalg.norm(xyz[front, :2] - xyz[rear, :2]))
+
     tw.reset(speed_mps=15.0)
     tw.step(50)
     static_front = tw.diag[:2, 2].sum()
+    zf0, zr0, _ = bumper_heights()
+    pitch0 = tw.pitch_rad
     tw.command(DbwCommand(brake=PedalCommand(CmdType.TORQUE, 3000.0)))
     tw.step(400)
     assert tw.pitch_rad > 0.005
     assert tw.diag[:2, 2].sum() > static_front + 1000.0
-    assert CAR_PREFIX in tw.model.body(tw._chassis).name
+    # the body seen independently: the front bumper dives, the rear one rises, by the reported pitch
+    zf1, zr1, span = bumper_heights()
+    assert zf1 < zf0 - 0.01 and zr1 > zr0 + 0.01
+    assert ((zr1 - zf1) - (zr0 - zf0)) / span == pytest.approx(math.sin(tw.pitch_rad) - math.sin(pitch0), rel=0.01)

@@ -1,7 +1,9 @@
 """Detector training path: a tiny offline run, and refusals of bad datasets/settings."""
 import json
 
+import numpy as np
 import pytest
+from PIL import Image
 
 from perception.training.yolo import DetectorTrainConfig, train_detector
 
@@ -23,9 +25,16 @@ def test_one_epoch_on_a_few_images_trains_offline_and_loads(tiny_dataset, tmp_pa
     report = json.loads(out.with_suffix(".train.json").read_text())
     assert report["settings"]["epochs"] == 1 and report["dataset"]["n"] == 6
     assert set(summary["val_metrics"]) == {"precision", "recall", "map50", "map50_95"}
-    from perception.detection.detector import load_detector
-    det = load_detector(out, imgsz=128)
-    assert det.detect(__import__("numpy").zeros((90, 160, 3), "uint8")) is not None
+    from perception.detection.detector import Box2D, UltralyticsDetector, load_detector
+    det = load_detector(out, imgsz=128, conf=1e-4)  # one epoch from scratch: keep its weak boxes
+    assert isinstance(det, UltralyticsDetector) and det.names == {0: "person"} and det.person_index == 0
+    frame = np.asarray(Image.open(sorted((tiny_dataset / "images" / "train").glob("*.png"))[0]).convert("RGB"))
+    h, w = frame.shape[:2]
+    boxes = det.detect(frame)
+    assert boxes and all(isinstance(b, Box2D) for b in boxes)
+    assert all(0 <= b.x_min_px <= b.x_max_px <= w and 0 <= b.y_min_px <= b.y_max_px <= h for b in boxes)
+    scores = [b.score for b in boxes]
+    assert scores == sorted(scores, reverse=True) and scores[-1] >= 1e-4
 
 
 def test_refuses_a_folder_without_data_yaml(tmp_path):
