@@ -161,4 +161,4 @@ def test_eval_lanes_cli_refuses_unknown_road():
 
     from twin.cli import main
     res = CliRunner().invoke(main, ["eval-lanes", "--out", "/tmp/never_written", "--roads", "oval"])
-    assert res.exit_code == 2 and "road='oval'" in res.output
+    assert res.exit_code == 2 and "--roads" in res.output and "'oval'" in res.output

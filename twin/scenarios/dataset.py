@@ -72,6 +72,16 @@ class DatasetConfig:
             raise ValueError(f"range_m={self.range_m!r}: allowed 1 ≤ min < max ≤ 100 m")
         CameraRig(width_px=self.width_px, height_px=self.height_px)
 
+    @property
+    def n_val_images(self) -> int:
+        """Images in the val split (the last ones): ``round(n × val_fraction)``."""
+        return int(round(self.n * self.val_fraction))
+
+    @property
+    def n_train_images(self) -> int:
+        """Images in the train split: ``n − n_val_images``."""
+        return self.n - self.n_val_images
+
 
 class _Variant:
     """A built scene variant with its pools of pedestrians and props."""

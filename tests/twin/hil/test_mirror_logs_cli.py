@@ -88,7 +88,8 @@ def test_bus_options_are_checked_before_anything_is_sent(tmp_path):
     assert res.exit_code == 2 and ".log, .asc, .blf" in res.output
     res = _cli(["hil", "--mode", "vehicle", "--pedestrian-distance", "20"])
     assert res.exit_code == 2 and "not an option of --mode vehicle" in res.output
-    res = _cli(["hil", "--mode", "mirror", "--video", "x.mp4"])
+    (tmp_path / "x.mp4").write_bytes(b"")
+    res = _cli(["hil", "--mode", "mirror", "--video", str(tmp_path / "x.mp4")])
     assert res.exit_code == 2 and "not an option of --mode mirror" in res.output
     res = _cli(["hil", "--mode", "vehicle", "--can-interface", "virtual", "--can-channel", "v",
                 "--video", str(tmp_path / "none.mp4")])

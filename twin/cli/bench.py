@@ -1,0 +1,131 @@
+"""``twin bench …``: speed benchmarks, each against a raw baseline measured in the same run."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from twin.cli.options import Bounded, InputPath, bus_options, imgsz_option, out_file_option
+
+CAN_TARGET_MS = 20.0
+"""The DBW command period, ms (50 Hz)."""
+
+
+@click.group("bench")
+def bench() -> None:
+    """Speed benchmarks, each against a raw baseline measured in the same run."""
+
+
+def _write(out: Path, result: dict) -> None:
+    from twin.artifacts import write_json_atomic
+    write_json_atomic(out, result)
+
+
+def _weights_error():
+    from perception.errors import WeightsError
+    return WeightsError
+
+
+@bench.command("physics")
+@out_file_option()
+@click.option("--runs", type=Bounded(1, 100, integer=True), default=7, show_default=True,
+              help="Timed repetitions of the paper scenario.")
+def physics(out: Path, runs: int) -> None:
+    """Real-time factor of the paper scenario and its overhead over a raw mj_step loop."""
+    from twin.bench.physics import bench_physics
+    result = bench_physics(runs=runs)
+    _write(out, result)
+    click.echo(f"real-time factor {result['real_time_factor']:.1f} (target ≥ {result['targets']['real_time_factor']}), "
+               f"overhead ratio {result['overhead_ratio']:.2f} (target ≤ {result['targets']['overhead_ratio']}); "
+               f"written {out}")
+
+
+@bench.command("render")
+@out_file_option()
+@click.option("--frames", type=Bounded(1, 10_000, integer=True), default=60, show_default=True,
+              help="Frames per timed repetition.")
+@click.option("--repeats", type=Bounded(1, 100, integer=True), default=3, show_default=True,
+              help="Timed repetitions (ours and raw alternate).")
+def render(out: Path, frames: int, repeats: int) -> None:
+    """Camera frames per second at 640×360, full scene, against a raw mujoco.Renderer loop."""
+    from twin.bench.render import bench_render
+    result = bench_render(frames=frames, repeats=repeats)
+    _write(out, result)
+    click.echo(f"{result['fps']:.1f} fps (target ≥ {result['targets']['fps']}), overhead ratio "
+               f"{result['overhead_ratio']:.2f} (target ≤ {result['targets']['overhead_ratio']}), GPU: "
+               f"{result['gpu'] or 'none'}; written {out}")
+
+
+@bench.command("skin")
+@out_file_option()
+@click.option("--frames", type=Bounded(1, 10_000, integer=True), default=40, show_default=True,
+              help="Frames per timed repetition.")
+@click.option("--repeats", type=Bounded(1, 100, integer=True), default=3, show_default=True,
+              help="Timed repetitions (the methods alternate).")
+def skin(out: Path, frames: int, repeats: int) -> None:
+    """Pedestrian mesh deformation: MuJoCo <skin> against a per-frame vertex update, 3 pedestrians."""
+    from twin.bench.skin import bench_skin
+    result = bench_skin(frames=frames, repeats=repeats)
+    _write(out, result)
+    f = result["fps"]
+    click.echo(f"skin {f['skin']:.1f} fps, vertex update {f['vertex_update']:.1f} fps, no pedestrians "
+               f"{f['no_pedestrians']:.1f} fps (640×360, 3 pedestrians); written {out}")
+
+
+@bench.command("perception")
+@out_file_option()
+@click.option("--frames", type=Bounded(5, 10_000, integer=True), default=40, show_default=True,
+              help="Frames timed (paper static scene, rendered before timing).")
+@imgsz_option("Detector input size, px (multiple of 32; default 416).")
+@click.option("--detector", type=InputPath(suffixes=(".pt",)), default=None,
+              help="Detector .pt weights (default: shipped).")
+def perception(out: Path, frames: int, imgsz: int | None, detector: Path | None) -> None:
+    """Per-frame latency of detector, 3D box and tracker; ONNX backend vs ultralytics predict."""
+    from twin.bench.perception import bench_perception
+    try:
+        result = bench_perception(frames=frames, imgsz=imgsz, detector_weights=detector)
+    except _weights_error() as err:
+        raise click.ClickException(str(err)) from None
+    _write(out, result)
+    m = result["median_ms"]
+    click.echo(f"per frame (median): detector {m['detector_ms']:.1f} ms, 3D {m['box3d_ms']:.1f} ms, ranging "
+               f"{m['ranging_ms']:.2f} ms, tracker {m['tracker_ms']:.2f} ms, total {m['total_ms']:.1f} ms "
+               f"(target ≤ {result['targets']['total_ms']:.0f}); ONNX {result['onnx_detect_ms']:.1f} ms vs "
+               f"ultralytics predict {result['baseline_ultralytics_predict_ms']:.1f} ms; written {out}")
+
+
+@bench.command("loop")
+@out_file_option()
+@click.option("--camera-hz", "rates", type=Bounded(1, 60, "Hz"), multiple=True,
+              help="Camera rate(s) to run (repeat the option). Default: 10 and 15 Hz.")
+def loop(out: Path, rates: tuple) -> None:
+    """Real-time factor of the camera-in-the-loop paper run, with a per-stage time breakdown."""
+    from twin.bench.loop import bench_loop
+    try:
+        result = bench_loop(tuple(dict.fromkeys(rates)) or (10.0, 15.0))
+    except _weights_error() as err:
+        raise click.ClickException(str(err)) from None
+    _write(out, result)
+    parts = [f"{k} Hz: real-time factor {v['real_time_factor']:.2f}" for k, v in result["runs"].items()]
+    click.echo("; ".join(parts) + f" (target ≥ {result['targets']['real_time_factor_10hz_cpu']} at 10 Hz on "
+               f"CPU); truth-ranging baseline {result['baseline_truth_ranging']['real_time_factor']:.1f}; "
+               f"written {out}")
+
+
+@bench.command("can")
+@out_file_option()
+@click.option("--duration", type=Bounded(0.1, 600, "s"), default=10.0, show_default=True,
+              help="Length of each timed loop (baseline, then CAN), s.")
+@bus_options(interface="virtual", channel="twin-bench-can", log=False)
+def can(out: Path, duration: float, can_interface: str, can_channel: str, bitrate: int) -> None:
+    """50 Hz DBW command period and jitter over --duration, against the bare scheduler loop."""
+    from controllers.dbw.errors import BusOpenError
+    from twin.bench.can import bench_can
+    try:
+        result = bench_can(duration, interface=can_interface, channel=can_channel, bitrate=int(bitrate))
+    except BusOpenError as err:
+        raise click.ClickException(" ".join(str(err).split())) from None
+    _write(out, result)
+    click.echo(f"mean period {result['mean_period_ms']:.3f} ms (target {CAN_TARGET_MS} ms), p99 |deviation| "
+               f"{result['p99_deviation_ms']:.3f} ms (target ≤ {result['targets']['p99_deviation_ms']} ms; "
+               f"baseline {result['baseline']['p99_deviation_ms']:.3f} ms); written {out}")

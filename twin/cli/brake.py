@@ -1,0 +1,41 @@
+"""``twin brake``: one pedestrian braking run."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from twin.cli.options import brake_scenario, brake_scenario_options, camera_models, out_dir_option
+
+PLOTS = ("summary.png", "distance.png", "speed.png", "brake.png")
+CAMERA_FILES = ("video.mp4", "perception.csv", "timing.json")
+
+
+def written_files(out: Path, names) -> list[str]:
+    """Those of ``names`` that exist in ``out`` (what a run actually wrote, in the given order)."""
+    return [n for n in names if (Path(out) / n).is_file()]
+
+
+@click.command("brake")
+@brake_scenario_options
+@out_dir_option("Output folder (replaced atomically when the run completes).", default="runs/brake")
+def brake(out: Path, **options) -> None:
+    """One pedestrian braking run; writes metrics.json, trace.csv and plots to --out."""
+    cfg = brake_scenario(options)
+    models = camera_models() if cfg.perception == "camera" else None
+    from twin.scenarios.outputs import run_and_write
+    metrics = run_and_write(cfg, out, plots=not options["no_plots"], video=not options["no_video"], models=models)
+    click.echo(f"final gap {metrics['final_gap_m']:.3f} m (stop distance {cfg.stop_distance_m:g} m), "
+               f"collision {metrics['collision']}, peak decel {metrics['peak_decel_mps2']:.2f} m/s², "
+               f"real-time factor {metrics['real_time_factor']:.1f}")
+    if "perception" in metrics:
+        p = metrics["perception"]
+        dr = p["detection_rate"]
+        click.echo(f"camera: {p['frames']} frames, detection rate {dr if dr is None else round(dr, 3)}, "
+                   f"brake reversals {metrics['brake_reversals']}, tracker {p['tracker']}")
+    if "lateral" in metrics:
+        lat = metrics["lateral"]
+        click.echo(f"lane keeping: RMS lateral error {lat['rms_lateral_error_m']:.3f} m, max "
+                   f"{lat['max_lateral_error_m']:.3f} m")
+    names = written_files(out, ("metrics.json", "trace.csv", *PLOTS, *CAMERA_FILES))
+    click.echo(f"outputs in {out}/: {', '.join(names)}")
