@@ -6,7 +6,9 @@ The graph is built with :mod:`ast` from every module of ``twin``, ``controllers`
 * ``import a.b`` is an edge to ``a.b``; ``from a import b`` is an edge to ``a.b`` where that is a module,
   else to ``a``; a package's edge goes to its ``__init__``;
 * importing ``a.b.c`` also imports the packages ``a`` and ``a.b`` — edges to those are added, except to
-  the importer's own parent packages (they are always initialised before the importer runs);
+  the importer's own parent packages (they are always initialised before the importer runs); an
+  *explicit* import of a parent package (``from a import name``) stays an edge: it needs ``name``
+  defined in ``a/__init__.py``, which may itself be importing the importer;
 * imports under ``if TYPE_CHECKING:`` never run and are left out.
 
 A cycle is a strongly connected component of more than one module, or a module that imports itself (a
@@ -84,7 +86,7 @@ def imports_of(name: str, path: Path, modules: dict[str, Path]) -> tuple[list[Ed
 
     def add(target: str, line: int) -> None:
         if target in modules:
-            for parent in _ancestors(target):
+            for parent in _ancestors(target):  # loaded on the way to the target
                 if parent in modules and parent not in own_parents:
                     internal.append(Edge(name, parent, rel, line))
             internal.append(Edge(name, target, rel, line))
@@ -111,7 +113,8 @@ def imports_of(name: str, path: Path, modules: dict[str, Path]) -> tuple[list[Ed
             else:
                 add(module, node.lineno)
     by_line = lambda e: e.line  # noqa: E731
-    return sorted(internal, key=by_line), sorted(external, key=by_line)
+    # `from a import x, y` makes one edge, not one per name
+    return sorted(dict.fromkeys(internal), key=by_line), sorted(dict.fromkeys(external), key=by_line)
 
 
 def import_graph(root: Path, packages: tuple[str, ...]) -> tuple[dict[str, Path], list[Edge], list[Edge]]:
@@ -233,10 +236,17 @@ def test_builder_finds_a_function_level_cycle_and_a_self_import(tmp_path):
         "pkg/c.py": "from pkg.a import x\n",
         "pkg/d.py": "import pkg.b\n",
         "pkg/e.py": "def g():\n    import pkg.e\n",
+        # a package that imports its submodule, which takes a name from the package: a cycle
+        "pkg/p/__init__.py": "from pkg.p.cmd import run\nhelper = 1\n",
+        "pkg/p/cmd.py": "from pkg.p import helper\n",
+        # the same shape, but the submodule takes its sibling: the package is only passed through
+        "pkg/q/__init__.py": "from pkg.q.cmd import run\n",
+        "pkg/q/cmd.py": "from pkg.q.util import h\nimport pkg.q.util\n",
+        "pkg/q/util.py": "",
     })
     modules, internal, _ = import_graph(tmp_path, ("pkg",))
     cycles = find_cycles(modules, internal)
-    assert [c[0] for c in cycles] == [["pkg.a", "pkg.b", "pkg.c"], ["pkg.e"]]
+    assert [c[0] for c in cycles] == [["pkg.a", "pkg.b", "pkg.c"], ["pkg.p", "pkg.p.cmd"], ["pkg.e"]]
     text = describe(cycles)
     assert "pkg/b.py:2  pkg.b -> pkg.c" in text and "pkg.d" not in text
 
