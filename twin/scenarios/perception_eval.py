@@ -73,6 +73,9 @@ class PerceptionEvalConfig:
             raise ValueError(f"seconds_per_range={self.seconds_per_range!r}: allowed range [0.1, 60] s")
         if not (math.isfinite(self.fps) and 1.0 <= self.fps <= 60.0):
             raise ValueError(f"fps={self.fps!r}: allowed range [1, 60] Hz")
+        if self.seconds_per_range * self.fps < 1.0 - 1e-9:
+            raise ValueError(f"seconds_per_range={self.seconds_per_range!r} at fps={self.fps!r}: fewer than one "
+                             f"frame per range; allowed seconds_per_range × fps ≥ 1")
         if not self.seeds or not all(isinstance(s, int) and 0 <= s < 2**32 for s in self.seeds):
             raise ValueError(f"seeds={self.seeds!r}: one or more integers in [0, 2^32)")
         bad = [x for x in self.lightings if x not in LIGHTINGS]

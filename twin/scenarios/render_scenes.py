@@ -50,6 +50,9 @@ class SceneOptions:
             raise ValueError(f"duration_s={self.duration_s!r}: allowed range (0, 120] s")
         if not (math.isfinite(self.fps) and 1.0 <= self.fps <= 60.0):
             raise ValueError(f"fps={self.fps!r}: allowed range [1, 60] Hz")
+        if self.duration_s is not None and math.floor(self.duration_s * self.fps + 1e-9) < 1:
+            raise ValueError(f"duration_s={self.duration_s!r} at fps={self.fps!r}: shorter than one frame; allowed "
+                             f"duration_s ≥ 1/fps")
 
 
 @dataclass(frozen=True)
