@@ -2,7 +2,7 @@
 
 The ultralytics tests run in a child interpreter so that they do not depend on the import order of this
 test process: on this platform importing triton (which ``torchvision.ops`` and so ``ultralytics`` pull in)
-after Mesa's EGL driver is loaded crashes the process. ``twin/__init__.py`` preloads triton for the twin
+after Mesa's EGL driver is loaded crashes the process. ``twin/gl.py`` preloads triton for the twin
 (:func:`perception.offline.preload_triton`); the child imports torch's extensions first itself.
 """
 import dataclasses
