@@ -42,8 +42,7 @@ from controllers.dbw.dbc import BRAKE_CMD, COMMAND_PERIOD_S, STEERING_CMD, THROT
 from controllers.dbw.errors import FRAME_ERROR_KINDS, CanFrameError, HilConfigError
 from controllers.dbw.feedback import KPH_PER_MPS
 from controllers.dbw.frame_log import FrameLog
-from twin.vehicle.actuation import S_BRAKE, S_BRAKE_REQ, S_THROTTLE
-from twin.vehicle.step import ST_SPEED, ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR
+from twin.loop import Rates
 
 LOG = logging.getLogger("twin.hil")
 
@@ -300,30 +299,32 @@ class SimulatedEcu:
 
     def step_physics(self, dt_s: float) -> None:
         """Advance the twin by ``dt_s`` (a whole number of physics steps)."""
-        n = int(round(dt_s / self.twin.dt))
-        if n < 1 or abs(n * self.twin.dt - dt_s) > 1e-9:
-            raise ValueError(f"dt_s={dt_s!r} must be a positive multiple of the twin's timestep {self.twin.dt}")
+        try:
+            n = Rates(self.twin.dt, dt_s, dt_s).steps_per_trace
+        except ValueError:
+            raise ValueError(f"dt_s={dt_s!r} must be a positive multiple of the twin's timestep "
+                             f"{self.twin.dt}") from None
         self.twin.step(n)
 
     # ------------------------------------------------------------------ reports
     def report_frames(self, now_s: float) -> list[can.Message]:
         """The reports of the current state (Brake, Throttle, Steering, WheelSpeed, Gear, BrakeInfo)."""
-        state = self.twin.read_state()
-        speed = float(state[ST_SPEED])
+        state = self.twin.state()
+        speed = state.speed_mps
         if self._last_speed is not None and now_s > self._last_speed[0]:
             self.accel_mps2 = (speed - self._last_speed[1]) / (now_s - self._last_speed[0])
         self._last_speed = (now_s, speed)
-        act = self.twin.actuation.state
+        act = self.twin.actuation
         wdc = self.watchdog_source()
         b, t, st = self.subs["brake"], self.subs["throttle"], self.subs["steering"]
         drv_b = self.driver_active["brake"]
         drv_t = self.driver_active["throttle"]
         ev_pedal = {ev.kind: ev.pedal for ev in self.config.overrides if ev.active(now_s)}
         brake_pc = brake_pedal_from_torque(brake_torque_request_nm(b.pedal)) if b.pedal.cmd_type else 0.0
-        brake_po = brake_pedal_from_torque(float(act[S_BRAKE_REQ])) if act[S_BRAKE_REQ] > 0.0 else 0.0
+        brake_po = brake_pedal_from_torque(act.brake_request_nm) if act.brake_request_nm > 0.0 else 0.0
         thr_pc = (t.pedal.value if t.pedal.cmd_type == CmdType.PEDAL
                   else throttle_pedal_from_fraction(t.pedal.value) if t.pedal.cmd_type else 0.0)
-        thr_po = throttle_pedal_from_fraction(float(act[S_THROTTLE])) if act[S_THROTTLE] > 1e-6 else 0.0
+        thr_po = throttle_pedal_from_fraction(act.throttle_fraction) if act.throttle_fraction > 1e-6 else 0.0
 
         def flags(sub: str, s: _Subsystem) -> dict:
             return {"ENABLED": int(self.enabled(sub)), "OVERRIDE": int(self.override_latched),
@@ -332,7 +333,7 @@ class SimulatedEcu:
         def clamp(v: float, lim: float) -> float:
             return max(-lim, min(lim, v))
 
-        wheels = [clamp(float(state[i]), 327.67) for i in (ST_WHEEL_FL, ST_WHEEL_FR, ST_WHEEL_RL, ST_WHEEL_RR)]
+        wheels = [clamp(w, 327.67) for w in state.wheel_speeds_rad_s]
         angle_deg = clamp(math.degrees(self.twin.steering_wheel_angle_rad), 1638.3)     # measured, not commanded
         return [
             encode_message("BrakeReport", {"PI": ev_pedal.get("brake", 0.0) if drv_b else 0.0, "PC": brake_pc,
@@ -348,7 +349,7 @@ class SimulatedEcu:
             encode_message("WheelSpeedReport", dict(zip(("FL", "FR", "RL", "RR"), wheels)), now_s),
             encode_message("GearReport", {"STATE": 4, "CMD": 0}, now_s),
             encode_message("BrakeInfoReport", {
-                "BRK_TRQ_REQ": min(float(act[S_BRAKE_REQ]), 16380.0), "BRK_TRQ_ACT": min(float(act[S_BRAKE]), 16380.0),
+                "BRK_TRQ_REQ": min(act.brake_request_nm, 16380.0), "BRK_TRQ_ACT": min(act.brake_torque_nm, 16380.0),
                 "STATIONARY": int(abs(speed) < STATIONARY_SPEED_MPS),
                 "ACCEL_OVER_GND": clamp(self.accel_mps2, 17.885)}, now_s),
         ]

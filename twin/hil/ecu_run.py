@@ -2,6 +2,7 @@
 clock, write the ECU's counters, events and trace."""
 from __future__ import annotations
 
+import math
 import time
 from contextlib import ExitStack
 from pathlib import Path
@@ -9,16 +10,72 @@ from typing import Optional
 
 import numpy as np
 
-from twin.artifacts import atomic_output_dir, write_csv, write_json
-from twin.hil.ecu import SUBSYSTEMS, EcuConfig, SimulatedEcu
 from controllers.dbw.frame_log import FrameLog
 from controllers.dbw.scheduler import Ticker
-from twin.vehicle.actuation import S_BRAKE
-from twin.vehicle.step import ST_MOUNT_X, ST_SPEED
+from twin.artifacts import atomic_output_dir, write_csv, write_json
+from twin.hil.ecu import SUBSYSTEMS, EcuConfig, SimulatedEcu
+from twin.loop import Rates, Task, run_loop
+from twin.vehicle.state import VehicleState
 
 ECU_TRACE_COLUMNS = ("time_s", "speed_mps", "true_gap_m", "brake_torque_nm", "brake_enabled", "throttle_enabled",
                      "steering_enabled", "override", "fault", "watchdog_source")
 """Columns of ``ecu_trace.csv`` (flags 0/1)."""
+
+
+class _EcuTask(Task):
+    """The hooks of the ECU run, one tick per report period: wait for the wall-clock deadline (real time)
+    and take the waiting frames; apply the firmware rules, command the twin and publish the reports; one
+    :data:`ECU_TRACE_COLUMNS` row. ECU time is ``tick × report period``.
+
+    Each of the ``periods`` ticks is followed by its physics step; the run ends at the tick after the last
+    period, or at the tick after the period whose ``stop()`` said True; that tick does nothing and its
+    row is not part of the trace.
+    """
+
+    columns = ECU_TRACE_COLUMNS
+
+    def __init__(self, ecu: SimulatedEcu, ped_x_m: float, periods: int, ticker: Optional[Ticker], stop) -> None:
+        self.ecu, self.ped_x_m, self.periods, self.ticker, self.stop = ecu, ped_x_m, periods, ticker, stop
+        self.period_s = ecu.config.report_period_s
+        self.tick = 0
+        self.ecu_time_s = 0.0
+        self.finished = False
+
+    def sense(self, time_s: float, state: VehicleState) -> None:
+        """After the previous period's step: stop or go on; wait for this tick's deadline (real time) and
+        handle the frames received."""
+        if self.tick > 0 and self.stop is not None and self.stop():
+            self.finished = True
+        if self.tick >= self.periods:
+            self.finished = True
+        if self.finished:
+            return
+        if self.ticker is not None:
+            self.ticker.wait()
+        self.ecu_time_s = self.tick * self.period_s
+        self.ecu.poll(self.ecu_time_s)
+
+    def act(self, time_s: float, state: VehicleState) -> None:
+        """Firmware rules → command to the twin; the reports out."""
+        if not self.finished:
+            self.ecu.update(self.ecu_time_s)
+            self.ecu.publish(self.ecu_time_s)
+
+    def record(self, time_s: float, state: VehicleState) -> tuple:
+        """One :data:`ECU_TRACE_COLUMNS` row (NaN at the closing tick)."""
+        ecu = self.ecu
+        if self.finished:
+            return (math.nan,) * len(ECU_TRACE_COLUMNS)
+        return (self.ecu_time_s, state.speed_mps, self.ped_x_m - state.mount_x_m,
+                ecu.twin.actuation.brake_torque_nm, *(float(ecu.enabled(s)) for s in SUBSYSTEMS),
+                float(ecu.override_latched), float(ecu.fault), ecu.watchdog_source())
+
+    def end(self, time_s: float, state: VehicleState) -> Optional[str]:
+        """``"stopped"`` or ``"done"`` at the closing tick."""
+        if self.finished:
+            return "done" if self.tick >= self.periods else "stopped"
+        self.tick += 1
+        return None
 
 
 def run_ecu(ecu: SimulatedEcu, duration_s: float, ped_x_m: float, clock=None, realtime: bool = True,
@@ -26,34 +83,21 @@ def run_ecu(ecu: SimulatedEcu, duration_s: float, ped_x_m: float, clock=None, re
     """Run the ECU for ``duration_s``: each 20 ms poll, update, publish, step; returns the trace rows.
 
     ``realtime`` ticks on the wall clock (absolute deadlines); otherwise as fast as possible. ``stop()``
-    returning True ends the run early.
+    (asked after each period's physics step) returning True ends the run early. The ticks are those of
+    :func:`twin.loop.run_loop` with every rate the report period: ``round(duration_s / period)`` periods.
     """
     period = ecu.config.report_period_s
-    ticker = Ticker(period) if realtime else None
+    twin = ecu.twin
+    rates = Rates(twin.dt, period, period)
     n = int(round(duration_s / period))
-    rows = np.full((n, len(ECU_TRACE_COLUMNS)), np.nan)
+    if n < 1:
+        return np.full((0, len(ECU_TRACE_COLUMNS)), np.nan)
+    ticker = Ticker(period) if realtime else None
     if ticker is not None:
         ticker.start()
-    twin = ecu.twin
-    k = 0
-    for k in range(n):
-        if ticker is not None:
-            ticker.wait()
-        t = k * period
-        ecu.poll(t)
-        ecu.update(t)
-        ecu.publish(t)
-        st = twin.read_state()
-        rows[k] = (t, st[ST_SPEED], ped_x_m - st[ST_MOUNT_X], twin.actuation.state[S_BRAKE],
-                   *(float(ecu.enabled(s)) for s in SUBSYSTEMS), float(ecu.override_latched), float(ecu.fault),
-                   ecu.watchdog_source())
-        ecu.step_physics(period)
-        if stop is not None and stop():
-            k += 1
-            break
-    else:
-        k = n
-    return rows[:k]
+    task = _EcuTask(ecu, ped_x_m, n, ticker, stop)
+    res = run_loop(twin, rates, task, n * period)
+    return res.trace[:-1] if task.finished else res.trace
 
 
 def run_ecu_realtime(bus, bus_cfg, ecfg: EcuConfig, speed_mps: float, pedestrian_distance_m: float, surface: str,

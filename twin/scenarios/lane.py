@@ -16,9 +16,11 @@ from typing import Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from controllers.common import GRAVITY_MPS2, wrap_angle
 from controllers.dbw import DbwCommand
 from controllers.lateral import LateralConfig, LateralController, LateralMeasurement
 from controllers.driver import SpeedHoldDriver
+from twin.loop import Rates, Task, run_loop
 from twin.metrics import filtered_accel
 from twin.scene.compose import SceneSpec
 from twin.scene.road import RoadSpec
@@ -26,6 +28,7 @@ from twin.scenarios.lane_course import DoubleLaneChange
 from twin.sim import Twin, TwinConfig
 from twin.validation import check_rate_multiples
 from twin.vehicle.spec import LENGTH_M, WIDTH_M
+from twin.vehicle.state import VehicleState
 
 TRACE_COLUMNS = (
     "time_s", "x_m", "y_m", "yaw_rad", "speed_mps", "s_m", "lane_offset_m", "target_offset_m", "lateral_error_m",
@@ -168,7 +171,7 @@ class _TruthLane:
         self.s_m = s
         _, _, h = self.road.centre_pose(s)
         k = self.road.curvature_1pm if (self.road.kind == "curved" and s > self.road.lead_in_m) else 0.0
-        return s, lat, _wrap(yaw - float(h)), k
+        return s, lat, wrap_angle(yaw - float(h)), k
 
     def path(self, x: float, y: float, yaw: float, lane: tuple[float, float, float, float]
              ) -> tuple[float, float, float]:
@@ -176,18 +179,83 @@ class _TruthLane:
         pose's :meth:`lane` result."""
         if self.course is not None:
             y_ref, h_ref, k_ref = self.course.reference(x)
-            return y - float(y_ref), _wrap(yaw - float(h_ref)), float(k_ref)
+            return y - float(y_ref), wrap_angle(yaw - float(h_ref)), float(k_ref)
         return lane[1], lane[2], lane[3]
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+class _LaneTask(Task):
+    """The hooks of a lane run: path-relative pose each trace tick; measurement, lateral controller,
+    speed-hold driver and DBW command each control tick; one :data:`TRACE_COLUMNS` row per trace tick
+    (``lateral_accel_mps2`` is filled in after the run)."""
+
+    columns = TRACE_COLUMNS
+
+    def __init__(self, cfg: LaneScenario, twin: Twin, truth: _TruthLane, ctl: LateralController,
+                 driver: SpeedHoldDriver, camera, video: Optional["_Video"]) -> None:
+        self.cfg, self.twin, self.truth, self.ctl, self.driver = cfg, twin, truth, ctl, driver
+        self.camera, self.video = camera, video
+        self.last: Optional[LateralMeasurement] = None
+        self.last_est = None
+        self.out = None
+        self.camera_rows: list = []
+
+    def sense(self, time_s: float, state: VehicleState) -> None:
+        """Pose relative to the lane and to the path to follow; the target offset now."""
+        cfg = self.cfg
+        x, y, yaw = state.chassis_x_m, state.chassis_y_m, state.yaw_rad
+        self.yaw_rate_rad_s = self.twin.yaw_rate_rad_s
+        lane = self.truth.lane(x, y, yaw)
+        self.s_m, self.lane_offset_m = lane[0], lane[1]
+        self.path_offset_m, self.path_heading_rad, self.path_curvature_1pm = self.truth.path(x, y, yaw, lane)
+        self.target_m = cfg.step_m if (cfg.maneuver == "step" and time_s >= cfg.step_time_s) else 0.0
+
+    def act(self, time_s: float, state: VehicleState) -> None:
+        """Measurement (truth or lane camera) → lateral controller; driver throttle; DBW command."""
+        speed, r = state.speed_mps, self.yaw_rate_rad_s
+        if self.camera is None:
+            self.last = LateralMeasurement(self.path_offset_m, self.path_heading_rad, self.path_curvature_1pm, time_s)
+        else:
+            est = self.camera.poll(time_s, speed, r)
+            if est is not None and est is not self.last_est:
+                self.last_est = est
+                self.camera_rows.append(est)
+                if est.valid:
+                    self.last = LateralMeasurement(est.offset_m, est.heading_rad, est.curvature_1pm, est.stamp_s)
+        if self.last is not None:
+            self.out = self.ctl.update(self.last, speed, r, self.target_m, time_s=time_s)
+            steer = self.out.steering_wheel_angle_rad
+        else:
+            steer = 0.0
+        self.twin.command(DbwCommand(throttle=self.driver.update(speed, self.cfg.control_period_s),
+                                     steering_wheel_angle_rad=steer,
+                                     steering_rate_rad_s=self.ctl.config.max_steering_wheel_rate_rad_s))
+        if self.video is not None:
+            self.video.maybe_write(time_s, self.path_offset_m - self.target_m)
+
+    def record(self, time_s: float, state: VehicleState) -> tuple:
+        """One :data:`TRACE_COLUMNS` row."""
+        meas = self.last or LateralMeasurement(math.nan, math.nan, math.nan, math.nan)
+        out = self.out
+        return (time_s, state.chassis_x_m, state.chassis_y_m, state.yaw_rad, state.speed_mps, self.s_m,
+                self.lane_offset_m, self.target_m, self.path_offset_m - self.target_m, self.path_heading_rad,
+                self.path_curvature_1pm, meas.offset_m, meas.heading_rad, meas.curvature_1pm,
+                meas.stamp_s if meas.stamp_s is not None else math.nan, self.yaw_rate_rad_s,
+                out.reference_yaw_rate_rad_s if out else 0.0, self.twin.lateral_velocity_mps,
+                out.road_wheel_angle_rad if out else 0.0, out.steering_wheel_angle_rad if out else 0.0, math.nan)
+
+    def close(self) -> None:
+        """Finish the video; free the lane camera's renderer."""
+        if self.video is not None:
+            self.video.close()
+        if self.camera is not None and hasattr(self.camera, "close"):
+            self.camera.close()
 
 
 def run_lane(cfg: LaneScenario, twin: Optional[Twin] = None, video_path=None) -> LaneRun:
     """Run one lateral manoeuvre; ``twin`` may be reused across runs with the same :func:`scene_for`."""
     twin = twin or Twin(scene_for(cfg))
     wall0 = time.perf_counter()
+    rates = Rates(cfg.timestep_s, cfg.trace_period_s, cfg.control_period_s)
     if abs(twin.dt - cfg.timestep_s) > 1e-12:
         raise ValueError(f"twin timestep {twin.dt} differs from timestep_s={cfg.timestep_s}")
     road = road_for(cfg)
@@ -199,7 +267,8 @@ def run_lane(cfg: LaneScenario, twin: Optional[Twin] = None, video_path=None) ->
     truth = _TruthLane(road, course, START_S_M)
     ctl = LateralController(controller_config(cfg, twin))
     veh = twin.config.vehicle
-    resist_n = veh.aero.drag_coeff_n_s2_m2 * cfg.speed_mps ** 2 + veh.tire.rolling_resistance * twin.total_mass_kg * 9.81
+    resist_n = (veh.aero.drag_coeff_n_s2_m2 * cfg.speed_mps ** 2
+                + veh.tire.rolling_resistance * twin.total_mass_kg * GRAVITY_MPS2)
     driver = SpeedHoldDriver(cfg.speed_mps, feedforward_fraction=resist_n * twin.wheel_radius_m
                              / veh.powertrain.max_wheel_torque_nm)
     camera = None
@@ -207,63 +276,17 @@ def run_lane(cfg: LaneScenario, twin: Optional[Twin] = None, video_path=None) ->
         from twin.sensors.lane_camera import LaneCamera
         camera = LaneCamera(twin, road, rate_hz=cfg.camera_hz, latency_s=cfg.latency_s, seed=cfg.seed)
     video = _Video(twin, video_path, camera) if video_path is not None else None
-
-    steps_per_trace = int(round(cfg.trace_period_s / cfg.timestep_s))
-    traces_per_control = int(round(cfg.control_period_s / cfg.trace_period_s))
-    n_max = int(round(cfg.run_duration_s / cfg.trace_period_s)) + 1
-    rows = np.full((n_max, len(TRACE_COLUMNS)), np.nan)
-    last: Optional[LateralMeasurement] = None
-    last_est = None
-    out = None
-    camera_rows = []
-    for n in range(n_max):
-        t = twin.time_s
-        st = twin.read_state()
-        x, y, yaw, speed = float(st[0]), float(st[1]), float(st[2]), float(st[4])
-        r = twin.yaw_rate_rad_s
-        lane = truth.lane(x, y, yaw)
-        s, lane_off = lane[0], lane[1]
-        path_off, path_dh, path_k = truth.path(x, y, yaw, lane)
-        target = cfg.step_m if (cfg.maneuver == "step" and t >= cfg.step_time_s) else 0.0
-        if n % traces_per_control == 0:
-            if camera is None:
-                last = LateralMeasurement(path_off, path_dh, path_k, t)
-            else:
-                est = camera.poll(t, speed, r)
-                if est is not None and est is not last_est:
-                    last_est = est
-                    camera_rows.append(est)
-                    if est.valid:
-                        last = LateralMeasurement(est.offset_m, est.heading_rad, est.curvature_1pm, est.stamp_s)
-            if last is not None:
-                out = ctl.update(last, speed, r, target, time_s=t)
-                steer = out.steering_wheel_angle_rad
-            else:
-                steer = 0.0
-            cmd = DbwCommand(throttle=driver.update(speed, cfg.control_period_s), steering_wheel_angle_rad=steer,
-                             steering_rate_rad_s=ctl.config.max_steering_wheel_rate_rad_s)
-            twin.command(cmd)
-            if video is not None:
-                video.maybe_write(t, path_off - target)
-        meas = last or LateralMeasurement(math.nan, math.nan, math.nan, math.nan)
-        rows[n] = (t, x, y, yaw, speed, s, lane_off, target, path_off - target, path_dh, path_k, meas.offset_m,
-                   meas.heading_rad, meas.curvature_1pm, meas.stamp_s if meas.stamp_s is not None else math.nan,
-                   r, out.reference_yaw_rate_rad_s if out else 0.0, twin.lateral_velocity_mps,
-                   out.road_wheel_angle_rad if out else 0.0, out.steering_wheel_angle_rad if out else 0.0, math.nan)
-        if n + 1 < n_max:
-            twin.step(steps_per_trace)
-    if video is not None:
-        video.close()
-    if camera is not None and hasattr(camera, "close"):
-        camera.close()
-    trace = rows
+    task = _LaneTask(cfg, twin, truth, ctl, driver, camera, video)
+    # the trace's last row is the sample nearest run_duration_s (a whole number of trace periods)
+    n_rows = int(round(cfg.run_duration_s / cfg.trace_period_s)) + 1
+    trace = run_loop(twin, rates, task, (n_rows - 1) * cfg.trace_period_s).trace
     i = TRACE_COLUMNS.index
     vy = trace[:, i("lateral_velocity_mps")]
     ay = trace[:, i("speed_mps")] * trace[:, i("yaw_rate_rad_s")] + (np.gradient(vy, cfg.trace_period_s)
                                                                       if len(vy) > 1 else 0.0)
     trace[:, i("lateral_accel_mps2")] = filtered_accel(ay, cfg.trace_period_s)
     return LaneRun(cfg, trace, road, course, time.perf_counter() - wall0, twin.body_centre_offset_m, camera,
-                   camera_rows)
+                   task.camera_rows)
 
 
 class _Video:

@@ -7,6 +7,7 @@ model case, the linear step responses, the twin's yaw-rate gains) and ``poles.pn
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -15,8 +16,10 @@ from controllers.dbw import DbwCommand
 from controllers.lateral import LateralConfig
 from controllers.lateral_analysis import poles_at, step_response
 from controllers.driver import SpeedHoldDriver
+from twin.loop import Rates, Task, run_loop
 from twin.sim import Twin
 from twin.vehicle.spec import STEERING_RATIO
+from twin.vehicle.state import VehicleState
 
 ANALYSIS_SPEEDS_MPS = tuple(float(v) for v in np.arange(5.0, 30.0 + 1e-9, 0.5))
 """Speeds of the eigenvalue sweep, m/s (the issue's 5–30 m/s)."""
@@ -61,6 +64,40 @@ def linear_step_metrics(config: LateralConfig, speed_mps: float, step_m: float =
     return {"speed_mps": speed_mps, "overshoot_m": float(max(0.0, np.max(y) - step_m)), "settling_time_s": settle}
 
 
+class _YawRateGainTask(Task):
+    """The hooks of the yaw-rate gain run: each control tick the driver's throttle and the fixed steering
+    angle; the yaw rate, speed and actual road-wheel angle sampled at the ticks that end a control period
+    starting at or after ``sample_from_s``."""
+
+    def __init__(self, twin: Twin, driver: SpeedHoldDriver, road_wheel_rad: float, control_period_s: float,
+                 periods: int, sample_from_s: float) -> None:
+        self.twin, self.driver, self.road_wheel_rad = twin, driver, road_wheel_rad
+        self.control_period_s, self.periods, self.sample_from_s = control_period_s, periods, sample_from_s
+        self.tick = 0
+        self.rates: list[float] = []
+        self.speeds: list[float] = []
+        self.angles: list[float] = []
+
+    def sense(self, time_s: float, state: VehicleState) -> None:
+        """Sample the car at the end of control period ``tick − 1`` when that period started late enough."""
+        k = self.tick - 1
+        if k >= 0 and k * self.control_period_s >= self.sample_from_s:
+            self.rates.append(self.twin.yaw_rate_rad_s)
+            self.speeds.append(state.speed_mps)
+            self.angles.append(self.twin.steering_wheel_angle_rad / STEERING_RATIO)
+
+    def act(self, time_s: float, state: VehicleState) -> None:
+        """Throttle from the speed-hold driver, the road-wheel angle held (no command after the last period)."""
+        if self.tick < self.periods:
+            self.twin.command(DbwCommand(throttle=self.driver.update(state.speed_mps, self.control_period_s),
+                                         steering_wheel_angle_rad=self.road_wheel_rad * STEERING_RATIO))
+
+    def end(self, time_s: float, state: VehicleState) -> Optional[str]:
+        """``"held"`` after the last control period."""
+        self.tick += 1
+        return "held" if self.tick > self.periods else None
+
+
 def twin_yaw_rate_gain(twin: Twin, speed_mps: float, road_wheel_rad: float = GAIN_CHECK_ROAD_WHEEL_RAD,
                        hold_s: float = 6.0, control_period_s: float = 0.02) -> dict:
     """Steady yaw rate of the twin for a small steering step at ``speed_mps``, against the linear gain.
@@ -71,25 +108,18 @@ def twin_yaw_rate_gain(twin: Twin, speed_mps: float, road_wheel_rad: float = GAI
     """
     twin.reset(speed_mps=speed_mps)
     driver = SpeedHoldDriver(speed_mps, feedforward_fraction=0.0)
-    n_ctrl = int(round(control_period_s / twin.dt))
+    rates = Rates(twin.dt, control_period_s, control_period_s)
     n = int(round(hold_s / control_period_s))
-    rates, speeds, angles = [], [], []
-    for k in range(n):
-        twin.command(DbwCommand(throttle=driver.update(twin.speed_mps, control_period_s),
-                                steering_wheel_angle_rad=road_wheel_rad * STEERING_RATIO))
-        twin.step(n_ctrl)
-        if k * control_period_s >= hold_s - 1.0:
-            rates.append(twin.yaw_rate_rad_s)
-            speeds.append(twin.speed_mps)
-            angles.append(twin.steering_wheel_angle_rad / STEERING_RATIO)
-    measured = float(np.mean(rates)) / road_wheel_rad
-    actual = float(np.mean(angles))
-    mean_speed = float(np.mean(speeds))
+    task = _YawRateGainTask(twin, driver, road_wheel_rad, control_period_s, n, hold_s - 1.0)
+    run_loop(twin, rates, task, n * control_period_s)
+    measured = float(np.mean(task.rates)) / road_wheel_rad
+    actual = float(np.mean(task.angles))
+    mean_speed = float(np.mean(task.speeds))
     linear = yaw_rate_gain(twin.bicycle_params(), mean_speed)
     return {"speed_mps": speed_mps, "mean_speed_mps": mean_speed, "road_wheel_angle_rad": road_wheel_rad,
             "actual_road_wheel_angle_rad": actual,
             "twin_gain_1ps": measured, "linear_gain_1ps": linear, "relative_difference": measured / linear - 1.0,
-            "twin_gain_per_actual_angle_1ps": float(np.mean(rates)) / actual,
+            "twin_gain_per_actual_angle_1ps": float(np.mean(task.rates)) / actual,
             "within_tolerance": bool(abs(measured / linear - 1.0) <= GAIN_TOLERANCE)}
 
 

@@ -26,11 +26,13 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
 from controllers.dbw import CmdType, DbwCommand, PedalCommand
 from twin.artifacts import atomic_output_dir, write_csv, write_json
+from twin.loop import Rates, Task, run_loop
 from twin.scene.compose import CameraRig, SceneSpec
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
 from twin.scene.road import RoadSpec
@@ -39,6 +41,7 @@ from twin.sensors.camera import Camera, add_sensor_noise
 from twin.sensors.ground_truth import pedestrian_labels
 from twin.sensors.overlay import annotate_frame
 from twin.sim import Twin, TwinConfig
+from twin.vehicle.state import VehicleState
 
 EVAL_SEED_TAG = 0x5EED_E7A1
 """First element of every evaluation seed sequence (keeps evaluation draws apart from dataset draws)."""
@@ -130,6 +133,80 @@ def _check_targets(per_range: dict) -> dict:
             "all_met": all(all(c.values()) for c in checks.values())}
 
 
+class _StaticTestTask(Task):
+    """The hooks of one static-test run: the brake held every tick; from the second tick on, one frame per
+    tick (the trace period is the frame period) through the pipeline, ``n_per_range`` frames per range."""
+
+    def __init__(self, cfg: PerceptionEvalConfig, twin: Twin, cam: Camera, pipe, lighting: str, seed: int,
+                 sway_phase: float, noise_rng: np.random.Generator, cam_xy: np.ndarray, n_per_range: int,
+                 samples: dict | None) -> None:
+        self.cfg, self.twin, self.cam, self.pipe = cfg, twin, cam, pipe
+        self.lighting, self.seed, self.sway_phase, self.noise_rng = lighting, seed, sway_phase, noise_rng
+        self.cam_xy, self.n_per, self.samples = cam_xy, n_per_range, samples
+        self.n_frames = len(cfg.ranges_m) * n_per_range
+        self.hold = DbwCommand(brake=PedalCommand(CmdType.TORQUE, 600.0))
+        self.tick = 0
+        self.rows: list[dict] = []
+
+    def sense(self, time_s: float, state: VehicleState) -> None:
+        """Frame ``tick − 1`` (none at the first tick): pose the pedestrian, render, detect, score."""
+        f = self.tick - 1
+        if 0 <= f < self.n_frames:
+            self._frame(f // self.n_per, f % self.n_per, time_s)
+
+    def act(self, time_s: float, state: VehicleState) -> None:
+        """Hold the brake for the next frame period (no command after the last frame)."""
+        if self.tick < self.n_frames:
+            self.twin.command(self.hold)
+
+    def end(self, time_s: float, state: VehicleState) -> Optional[str]:
+        """``"done"`` once the last frame is scored."""
+        self.tick += 1
+        return "done" if self.tick > self.n_frames else None
+
+    def _frame(self, k: int, j: int, t: float) -> None:
+        cfg, twin, cam, rig = self.cfg, self.twin, self.cam, self.cfg.camera
+        r = cfg.ranges_m[k]
+        if j == 0:
+            self.pipe.reset()                   # a new test position
+        heading = math.pi + 0.3 * math.sin(2 * math.pi * 0.25 * t + self.sway_phase)
+        twin.pedestrians.set_motion(0, Motion(start=(rig.x_m + r, rig.lateral_m), heading_rad=heading))
+        twin.pedestrians.update(t)
+        rgb = cam.render_rgb()
+        rgb = add_sensor_noise(rgb, self.noise_rng, cfg.noise_dn)
+        labels = pedestrian_labels(cam, twin.pedestrians, t, full_silhouettes=False)
+        lab = labels[0] if labels else None
+        gt_box = lab["bbox_visible"] if lab else None
+        pos, _ = cam.pose_world()
+        true_range = math.hypot(lab["world_xy_m"][0] - pos[0], lab["world_xy_m"][1] - pos[1]) if lab else math.nan
+        res = self.pipe.process(rgb, t)
+        best_iou, best = 0.0, None
+        if gt_box is not None and res.observations:
+            ious = box_iou(np.array([o.box.xyxy for o in res.observations]), gt_box)[:, 0]
+            k_best = int(np.argmax(ious))
+            best_iou, best = float(ious[k_best]), res.observations[k_best]
+        matched = best is not None and best_iou >= cfg.iou_threshold
+        row = {"lighting": self.lighting, "seed": self.seed, "t_s": t, "range_index": k, "true_range_m": true_range,
+               "gt_visible": gt_box is not None, "n_detections": len(res.observations), "matched": matched,
+               "iou": best_iou}
+        for name, cue in (("raw_3d", "box3d"), ("ground_plane", "ground_plane"), ("height_prior", "height_prior")):
+            c = best.cues.get(cue) if matched else None
+            row[f"{name}_m"] = c.range_m if c is not None and c.valid else math.nan
+        row["fused_m"] = best.fused.range_m if matched and best.fused.valid else math.nan
+        tracked = math.nan
+        if res.tracks and lab is not None:
+            cam_xy = self.cam_xy
+            ranges = [math.hypot(tr.longitudinal_m - cam_xy[0], tr.lateral_m - cam_xy[1]) for tr in res.tracks]
+            errs = [abs(x - true_range) for x in ranges]
+            tracked = ranges[int(np.argmin(errs))]
+        row["tracked_m"] = tracked
+        row.update(res.timings_ms)
+        if self.samples is not None and j == self.n_per // 2:
+            self.samples[f"{self.lighting}_seed{self.seed}_{r:g}m.png"] = annotate_frame(
+                rgb, gt_box, res.observations, (f"true {true_range:.1f} m",))
+        self.rows.append(row)
+
+
 def _run_one(cfg: PerceptionEvalConfig, lighting: str, seed: int, detector, box3d, tracker: bool,
              samples: dict | None = None) -> list[dict]:
     from twin.sensors.perception import make_pipeline
@@ -147,53 +224,15 @@ def _run_one(cfg: PerceptionEvalConfig, lighting: str, seed: int, detector, box3
     cam_xy = np.asarray(model.position_in_car_m)[:2]
     sway_phase = float(rng.uniform(0, 2 * math.pi))
     noise_rng = np.random.default_rng([EVAL_SEED_TAG, seed, li, 1])
-    hold = DbwCommand(brake=PedalCommand(CmdType.TORQUE, 600.0))
     n_per = int(round(cfg.seconds_per_range * cfg.fps))
-    steps_per_frame = max(1, int(round(1.0 / (cfg.fps * twin.dt))))
-    rows = []
-    for k, r in enumerate(cfg.ranges_m):
-        pipe.reset()
-        for j in range(n_per):
-            twin.command(hold)
-            twin.step(steps_per_frame)
-            t = twin.time_s
-            heading = math.pi + 0.3 * math.sin(2 * math.pi * 0.25 * t + sway_phase)
-            twin.pedestrians.set_motion(0, Motion(start=(rig.x_m + r, rig.lateral_m), heading_rad=heading))
-            twin.pedestrians.update(t)
-            rgb = cam.render_rgb()
-            rgb = add_sensor_noise(rgb, noise_rng, cfg.noise_dn)
-            labels = pedestrian_labels(cam, twin.pedestrians, t, full_silhouettes=False)
-            lab = labels[0] if labels else None
-            gt_box = lab["bbox_visible"] if lab else None
-            pos, _ = cam.pose_world()
-            true_range = math.hypot(lab["world_xy_m"][0] - pos[0], lab["world_xy_m"][1] - pos[1]) if lab else math.nan
-            res = pipe.process(rgb, t)
-            best_iou, best = 0.0, None
-            if gt_box is not None and res.observations:
-                ious = box_iou(np.array([o.box.xyxy for o in res.observations]), gt_box)[:, 0]
-                k_best = int(np.argmax(ious))
-                best_iou, best = float(ious[k_best]), res.observations[k_best]
-            matched = best is not None and best_iou >= cfg.iou_threshold
-            row = {"lighting": lighting, "seed": seed, "t_s": t, "range_index": k, "true_range_m": true_range,
-                   "gt_visible": gt_box is not None, "n_detections": len(res.observations), "matched": matched,
-                   "iou": best_iou}
-            for name, cue in (("raw_3d", "box3d"), ("ground_plane", "ground_plane"), ("height_prior", "height_prior")):
-                c = best.cues.get(cue) if matched else None
-                row[f"{name}_m"] = c.range_m if c is not None and c.valid else math.nan
-            row["fused_m"] = best.fused.range_m if matched and best.fused.valid else math.nan
-            tracked = math.nan
-            if res.tracks and lab is not None:
-                ranges = [math.hypot(tr.longitudinal_m - cam_xy[0], tr.lateral_m - cam_xy[1]) for tr in res.tracks]
-                errs = [abs(x - true_range) for x in ranges]
-                tracked = ranges[int(np.argmin(errs))]
-            row["tracked_m"] = tracked
-            row.update(res.timings_ms)
-            if samples is not None and j == n_per // 2:
-                samples[f"{lighting}_seed{seed}_{r:g}m.png"] = annotate_frame(
-                    rgb, gt_box, res.observations, (f"true {true_range:.1f} m",))
-            rows.append(row)
-    cam.close()
-    return rows
+    # frames at whole physics steps: the frame period rounded to the step (at least one step)
+    frame_period_s = max(1, int(round(1.0 / (cfg.fps * twin.dt)))) * twin.dt
+    task = _StaticTestTask(cfg, twin, cam, pipe, lighting, seed, sway_phase, noise_rng, cam_xy, n_per, samples)
+    try:
+        run_loop(twin, Rates(twin.dt, frame_period_s, frame_period_s), task, task.n_frames * frame_period_s)
+    finally:
+        cam.close()
+    return task.rows
 
 
 def _plot(rows: list[dict], cfg: PerceptionEvalConfig, path: Path) -> None:

@@ -17,14 +17,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Optional
 
 import cv2
 import numpy as np
 
 from controllers.dbw import CmdType, DbwCommand, PedalCommand
-from twin.artifacts import atomic_output_dir, write_json
 from controllers.driver import SpeedHoldDriver
+from twin.artifacts import atomic_output_dir, write_json
+from twin.loop import Rates, Task, run_loop
 from twin.scene.compose import CameraRig, SceneSpec
 from twin.scene.pedestrian import Motion, PedestrianSpec, random_appearance
 from twin.scene.props import PropSpec
@@ -32,6 +33,7 @@ from twin.scene.road import RoadSpec, sidewalk_centre_lateral_m
 from twin.sensors.camera import Camera
 from twin.sensors.ground_truth import pedestrian_labels
 from twin.sim import Twin, TwinConfig
+from twin.vehicle.state import VehicleState
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,51 @@ def build_script(name: str, options: SceneOptions) -> Script:
     return SCENES[name](options, np.random.default_rng(options.seed))
 
 
+CONTROL_PERIOD_S = 0.02
+"""The car's control (and trace) period in a scripted scene, s: frames are taken at these ticks."""
+
+
+class _SceneTask(Task):
+    """The hooks of a scripted scene: every control tick, each frame due by then (frame ``k`` at the first
+    tick at or after ``k / fps``) is rendered and labelled; then the speed-hold driver's throttle (or the
+    brake held at rest) until the last frame is written."""
+
+    def __init__(self, script: Script, options: SceneOptions, twin: Twin, cam: Camera, driver, n_frames: int,
+                 write_frame: Callable[[int, float, np.ndarray, list], None]) -> None:
+        self.script, self.twin, self.cam, self.driver = script, twin, cam, driver
+        self.n_frames, self.write_frame = n_frames, write_frame
+        self.frame_period_s = 1.0 / options.fps
+        self.k = 0
+        self.detected = 0
+
+    def sense(self, time_s: float, state: VehicleState) -> None:
+        """Render every frame due at this tick."""
+        while self.k < self.n_frames and time_s + 1e-9 >= self.k * self.frame_period_s:
+            if self.script.on_frame is not None:
+                self.script.on_frame(self.twin, time_s)
+            self.twin.pedestrians.update(time_s)
+            rgb = self.cam.render_rgb()
+            labels = pedestrian_labels(self.cam, self.twin.pedestrians, time_s)
+            self.detected += sum(1 for lab in labels if lab["bbox_visible"] is not None)
+            self.write_frame(self.k, time_s, rgb, labels)
+            self.k += 1
+
+    def act(self, time_s: float, state: VehicleState) -> None:
+        """Throttle to hold the scene's speed, or the brake held at rest (none after the last frame)."""
+        if self.k >= self.n_frames:
+            return
+        if self.driver is not None:
+            # the speed read now, after the frames: rendering re-runs the kinematics, so it differs from the
+            # tick's state (the poses are those after the last step's integration)
+            self.twin.command(DbwCommand(throttle=self.driver.update(self.twin.speed_mps, CONTROL_PERIOD_S)))
+        else:
+            self.twin.command(DbwCommand(brake=PedalCommand(CmdType.TORQUE, 600.0)))
+
+    def end(self, time_s: float, state: VehicleState) -> Optional[str]:
+        """``"done"`` once every frame is written."""
+        return "done" if self.k >= self.n_frames else None
+
+
 def render_script(name: str, options: SceneOptions, out: Path, video: bool = True, progress: bool = False) -> dict:
     """Simulate and render scripted scene ``name`` into ``out``; returns a summary."""
     script = build_script(name, options)
@@ -148,16 +195,16 @@ def render_script(name: str, options: SceneOptions, out: Path, video: bool = Tru
     cam = Camera(twin.model, twin.data, rig.width_px, rig.height_px, twin.pedestrians.geom_owner)
     twin.reset(speed_mps=script.speed_mps)
     driver = SpeedHoldDriver(script.speed_mps) if script.speed_mps > 0 else None
-    steps_per_control = int(round(0.02 / twin.dt))
+    rates = Rates(twin.dt, CONTROL_PERIOD_S, CONTROL_PERIOD_S)
     n_frames = int(math.floor(script.duration_s * options.fps + 1e-9))
     frame_period = 1.0 / options.fps
     summary = {"scene": name, "frames": n_frames, "fps": options.fps, "lighting": options.lighting,
                "seed": options.seed, "duration_s": script.duration_s, "car_speed_mps": script.speed_mps,
                "camera": cam.model_in_car().to_dict()}
-    iterator = range(n_frames)
+    bar = None
     if progress:
         from tqdm import tqdm
-        iterator = tqdm(iterator, desc=f"render {name}", unit="frame")
+        bar = tqdm(total=n_frames, desc=f"render {name}", unit="frame")
     with atomic_output_dir(out) as tmp:
         (tmp / "frames").mkdir()
         (tmp / "labels").mkdir()
@@ -165,22 +212,8 @@ def render_script(name: str, options: SceneOptions, out: Path, video: bool = Tru
         if video:
             writer = cv2.VideoWriter(str(tmp / "video.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), options.fps,
                                      (rig.width_px, rig.height_px))
-        detected = 0
-        for k in iterator:
-            t_frame = k * frame_period
-            while twin.time_s + 1e-9 < t_frame:
-                if driver is not None:
-                    twin.command(DbwCommand(throttle=driver.update(twin.speed_mps, 0.02)))
-                else:
-                    twin.command(DbwCommand(brake=PedalCommand(CmdType.TORQUE, 600.0)))
-                twin.step(steps_per_control)
-            t = twin.time_s
-            if script.on_frame is not None:
-                script.on_frame(twin, t)
-            twin.pedestrians.update(t)
-            rgb = cam.render_rgb()
-            labels = pedestrian_labels(cam, twin.pedestrians, t)
-            detected += sum(1 for lab in labels if lab["bbox_visible"] is not None)
+
+        def write_frame(k: int, t: float, rgb: np.ndarray, labels: list) -> None:
             pos, rot = cam.pose_world()
             cv2.imwrite(str(tmp / "frames" / f"{k:06d}.png"), rgb[:, :, ::-1])
             write_json(tmp / "labels" / f"{k:06d}.json",
@@ -188,9 +221,19 @@ def render_script(name: str, options: SceneOptions, out: Path, video: bool = Tru
                         "camera_rotation_world_from_cam": rot.tolist(), "objects": labels})
             if writer is not None:
                 writer.write(rgb[:, :, ::-1])
+            if bar is not None:
+                bar.update(1)
+
+        task = _SceneTask(script, options, twin, cam, driver, n_frames, write_frame)
+        # the last frame is due by the first control tick at or after its time
+        res = run_loop(twin, rates, task, max(0, n_frames - 1) * frame_period + 2 * CONTROL_PERIOD_S)
+        if res.end_reason != "done":
+            raise RuntimeError(f"render {name}: {task.k} of {n_frames} frames by t={twin.time_s:.3f} s")
+        if bar is not None:
+            bar.close()
         if writer is not None:
             writer.release()
-        summary["visible_pedestrian_labels"] = detected
+        summary["visible_pedestrian_labels"] = task.detected
         write_json(tmp / "camera.json", summary["camera"])
         write_json(tmp / "scene.json", {k: v for k, v in summary.items() if k != "camera"})
     cam.close()

@@ -128,7 +128,7 @@ def test_driver_brake_during_override_reaches_the_physics(paper_twin, buses):
     loop = LockStep(bridge, ecu, lambda t, fb: DbwCommand())
     _run(loop, 0.6)
     assert ecu.applied.brake == PedalCommand(CmdType.PEDAL, 0.3)
-    assert paper_twin.actuation.state[1] > 1000.0     # S_BRAKE: the driver's ≈ 2200 N·m
+    assert paper_twin.actuation.brake_torque_nm > 1000.0     # the driver's ≈ 2200 N·m
 
 
 def test_malformed_frames_are_counted_and_logged_never_a_crash(paper_twin, buses, tmp_path, caplog):
