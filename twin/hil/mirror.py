@@ -13,11 +13,13 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from twin import __version__
-from twin.artifacts import atomic_output_dir, write_csv, write_json
 from controllers.dbw.bridge import DbwBridge, Watchdog
 from controllers.dbw.frame_log import FrameLog
 from controllers.dbw.scheduler import Ticker
+from twin import __version__
+from twin.artifacts import atomic_output_dir, write_csv, write_json
+from twin.metrics import brake_metrics
+from twin.scenarios.braking import TRACE_COLUMNS, run_brake
 
 
 class MirrorHook:
@@ -65,8 +67,6 @@ def run_mirror(cfg, bridge: DbwBridge, out: Path, realtime: bool = True, twin=No
 
     If the run raises, the bridge fails safe (EN = 0 frames) with the reason before the error propagates.
     """
-    from twin.metrics import brake_metrics
-    from twin.scenarios.braking import TRACE_COLUMNS, run_brake
     with atomic_output_dir(Path(out)) as tmp:
         log = FrameLog(Path(log_path) if log_path is not None else tmp / "frames.log", channel=channel)
         bridge.log = log
@@ -96,7 +96,7 @@ def run_mirror(cfg, bridge: DbwBridge, out: Path, realtime: bool = True, twin=No
         metrics = brake_metrics(run)
         write_csv(tmp / "trace.csv", TRACE_COLUMNS, run.trace)
         if plots:
-            from twin.plots import write_brake_plots
+            from twin.plots import write_brake_plots   # matplotlib only when plots are asked for
             write_brake_plots(run, tmp)
         hil = {"mode": "mirror", "realtime": realtime, "commands_mirrored": len(hook.applied),
                "log": str(log_path) if log_path is not None else "frames.log", "log_frames": log.frames,

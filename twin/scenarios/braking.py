@@ -7,6 +7,12 @@ pedestrian (Euro NCAP's end condition), or at ``max_time_s``.
 Distances (all along the road, +x):
 ``gap_m`` — sensor mount to the pedestrian's centre (the paper's measure and the controller's input);
 ``bumper_gap_m`` — front bumper to the pedestrian's near face (negative once they overlap).
+
+:func:`run_brake` in order: the scene (:func:`scene_for`) → the pedestrian (:func:`place_pedestrian`, shared
+with the bridge + ECU closed loop) → the controller and driver (:func:`brake_test_controller`:
+:class:`~controllers.dbw.controller_node.BrakeTestController`, as in the closed loop and vehicle mode) → the
+range source (:func:`range_source`: truth, noisy or the camera loop) → the hooks (:class:`BrakeTask`) →
+:func:`twin.loop.run_loop` → :class:`BrakeRun`.
 """
 from __future__ import annotations
 
@@ -309,14 +315,15 @@ class BrakeTask(Task):
         self.x_mount0_m = float(mount0[0])
         self.s_hint_m = self.road.to_road(float(mount0[0]), float(mount0[1]))[0] if self.curved else 0.0
         self.standstill = Standstill(STANDSTILL_HOLD_S, STOPPED_SPEED_MPS)
-        self.gap_m = self.bumper_gap_m = math.nan
+        self.speed_mps = self.gap_m = self.bumper_gap_m = math.nan
         self.measured_m = self.stamp_s = math.nan
         self.brake_pedal = self.throttle_pedal = 0.0
         self.collision, self.impact_speed_mps, self.contact_time_s = False, 0.0, None
         self.sensor_s = self.control_s = 0.0
 
     def sense(self, time_s: float, state: VehicleState) -> None:
-        """Gaps along the road (mount → pedestrian centre, bumper → near face) and the lane pose."""
+        """Speed, gaps along the road (mount → pedestrian centre, bumper → near face) and the lane pose."""
+        self.speed_mps = state.speed_mps
         ped = self.ped
         if self.curved:
             road = self.road
@@ -340,7 +347,7 @@ class BrakeTask(Task):
         if meas is not None:
             self.measured_m, self.stamp_s = meas.distance_m, meas.stamp_s
         steer = self.lane.steer(time_s, state) if self.lane is not None else 0.0
-        cmd = self.node.update(time_s, state.speed_mps, meas, steer)
+        cmd = self.node.update(time_s, self.speed_mps, meas, steer)
         self.control_s += time.perf_counter() - c1
         self.twin.command(cmd)
         if self.on_command is not None:
@@ -351,7 +358,7 @@ class BrakeTask(Task):
     def record(self, time_s: float, state: VehicleState) -> tuple:
         """One row of :data:`TRACE_COLUMNS` (``accel_mps2`` is filled in after the run)."""
         out, act, lane = self.node.last, self.act_state, self.lane
-        return (time_s, state.mount_x_m - self.x_mount0_m, state.speed_mps, math.nan, self.gap_m, self.measured_m,
+        return (time_s, state.mount_x_m - self.x_mount0_m, self.speed_mps, math.nan, self.gap_m, self.measured_m,
                 self.stamp_s, self.bumper_gap_m, out.reference_speed_mps, out.force_n, self.brake_pedal,
                 act.brake_request_nm, act.brake_torque_nm, self.throttle_pedal, act.throttle_fraction,
                 state.pitch_rad, *state.wheel_speeds_rad_s,
@@ -366,9 +373,9 @@ class BrakeTask(Task):
             centre = (state.chassis_x_m + off * math.cos(yaw), state.chassis_y_m + off * math.sin(yaw))
             ped = self.ped
             if footprints_overlap(centre, yaw, (ped.x_m, ped.y_m), ped.depth_m, ped.width_m, ped.road_yaw_rad):
-                self.collision, self.impact_speed_mps, self.contact_time_s = True, abs(state.speed_mps), time_s
+                self.collision, self.impact_speed_mps, self.contact_time_s = True, abs(self.speed_mps), time_s
                 return "collision"
-        return self.standstill(time_s, state.speed_mps) or passed(self.gap_m, LENGTH_M)
+        return self.standstill(time_s, self.speed_mps) or passed(self.gap_m, LENGTH_M)
 
     def close(self) -> None:
         """Release the camera (renderer, video)."""

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from twin import __version__
 from twin.artifacts import atomic_output_dir, write_csv, write_json
 from twin.metrics import brake_metrics
@@ -28,12 +30,11 @@ def run_and_write(cfg: BrakeScenario, out: Path, plots: bool = True, video: bool
             write_json(tmp / "timing.json", {"median_stage_ms": stage, "wall_time_s": metrics["wall_time_s"],
                                              "real_time_factor": metrics["real_time_factor"]})
             cols = ("stamp_s", "true_gap_m", "gt_visible", "detected", "n_detections", "raw_range_m", "measured_m")
-            import numpy as np
             write_csv(tmp / "perception.csv", cols,
                       np.array([[float(r[c]) for c in cols] for r in run.camera.rows]).reshape(-1, len(cols)))
         write_csv(tmp / "trace.csv", TRACE_COLUMNS, run.trace)
         if plots:
-            from twin.plots import write_brake_plots
+            from twin.plots import write_brake_plots   # matplotlib only when plots are asked for
             write_brake_plots(run, tmp)
         write_json(tmp / "metrics.json", {**metrics, "config": cfg.model_dump(), "twin_version": __version__,
                                           "vehicle_mass_kg": run.mass_kg})

@@ -28,47 +28,47 @@ class VehicleState:
     @property
     def chassis_x_m(self) -> float:
         """World x of the chassis origin (rear axle centre), m."""
-        return float(self._v[ST_CHASSIS_X])
+        return self._v.item(ST_CHASSIS_X)
 
     @property
     def chassis_y_m(self) -> float:
         """World y of the chassis origin, m."""
-        return float(self._v[ST_CHASSIS_Y])
+        return self._v.item(ST_CHASSIS_Y)
 
     @property
     def yaw_rad(self) -> float:
         """Heading of the chassis x axis, rad (counter-clockwise from world x)."""
-        return float(self._v[ST_YAW])
+        return self._v.item(ST_YAW)
 
     @property
     def pitch_rad(self) -> float:
         """Pitch of the chassis, rad (positive nose down)."""
-        return float(self._v[ST_PITCH])
+        return self._v.item(ST_PITCH)
 
     @property
     def speed_mps(self) -> float:
         """Forward speed of the centre of mass along the chassis x axis, m/s."""
-        return float(self._v[ST_SPEED])
+        return self._v.item(ST_SPEED)
 
     @property
     def mount_x_m(self) -> float:
         """World x of the roof-rack sensor mount, m."""
-        return float(self._v[ST_MOUNT_X])
+        return self._v.item(ST_MOUNT_X)
 
     @property
     def mount_y_m(self) -> float:
         """World y of the roof-rack sensor mount, m."""
-        return float(self._v[ST_MOUNT_Y])
+        return self._v.item(ST_MOUNT_Y)
 
     @property
     def bumper_x_m(self) -> float:
         """World x of the front bumper's centre, m."""
-        return float(self._v[ST_BUMPER_X])
+        return self._v.item(ST_BUMPER_X)
 
     @property
     def wheel_speeds_rad_s(self) -> tuple[float, float, float, float]:
         """Spin rates of the wheels FL, FR, RL, RR, rad/s."""
-        return tuple(float(w) for w in self._v[ST_WHEEL_FL:ST_WHEEL_RR + 1])
+        return tuple(self._v[ST_WHEEL_FL:ST_WHEEL_RR + 1].tolist())
 
     def copy(self) -> "VehicleState":
         """A view of a copy of the vector (survives the next read)."""
