@@ -41,7 +41,8 @@ CAMERA_RIG_DEFAULTS = {"lateral_m": -1.40, "height_m": 1.556, "pitch_rad": 0.0, 
 
 
 def _num(v: float) -> str:
-    return f"{v:g}"
+    """A bound as text: integers in full (``4294967295``), other numbers shortest (``0.02``)."""
+    return str(int(v)) if float(v).is_integer() and abs(v) < 1e16 else f"{v:g}"
 
 
 # ================================================================================================ types
