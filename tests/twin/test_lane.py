@@ -195,3 +195,18 @@ def test_camera_lane_keeping_short_run(tmp_path):
     assert (tmp_path / "cam" / "timing.json").exists()
     saved = json.loads((tmp_path / "cam" / "metrics.json").read_text())
     assert not any(k.endswith("_ms") for k in saved["perception"])
+
+
+def test_lane_trace_rows_are_trace_ticks_and_the_command_changes_at_control_ticks_only():
+    cfg = LaneScenario(maneuver="keep", duration_s=1.333, trace_period_s=0.004, control_period_s=0.02,
+                       initial_offset_m=0.3)
+    run = run_lane(cfg)
+    t = run.column("time_s")
+    assert len(t) == round(1.333 / 0.004) + 1                # the sample nearest the duration is the last
+    np.testing.assert_allclose(t, 0.004 * np.arange(len(t)), atol=1e-9)
+    k = np.arange(len(t))
+    steer = run.column("steering_wheel_angle_rad")
+    held = k % 5 != 0                                        # five trace ticks per control tick
+    assert np.array_equal(steer[held], steer[k[held] - 1])
+    assert np.count_nonzero(np.diff(steer[::5])) > 10        # the controller does steer off the offset
+    np.testing.assert_allclose(run.column("measurement_stamp_s"), 0.02 * (k // 5), atol=1e-9)

@@ -53,6 +53,9 @@ def test_eval_perception_writes_results_with_every_named_key(tmp_path):
     assert near["fused"]["rmse_pct"] < 10.0
     assert (out / "detection_range.png").stat().st_size > 10_000
     assert (out / "frames.csv").read_text().startswith("lighting_index,seed,t_s")
+    # one frame per frame period from t = 1/fps on, 3 per range (0.6 s at 5 Hz), after the step that ends it
+    t = np.loadtxt(out / "frames.csv", delimiter=",", skiprows=1, usecols=2)
+    np.testing.assert_allclose(t, 0.2 * np.arange(1, 16), atol=1e-5)
 
 
 def test_bench_perception_reports_stages_and_both_backends(tmp_path):

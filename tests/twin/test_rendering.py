@@ -84,6 +84,21 @@ def test_occluded_child_and_labels_in_render_scene(tmp_path):
     assert np.array(camera["P"]).shape == (3, 4)
 
 
+def test_render_frames_land_on_the_first_control_tick_at_or_after_their_time(tmp_path):
+    from twin.scene.compose import CameraRig
+    from twin.scenarios.render_scenes import CONTROL_PERIOD_S, SceneOptions, render_script
+
+    opts = SceneOptions(duration_s=0.15, fps=60.0, camera=CameraRig(width_px=160, height_px=90))
+    summary = render_script("crossing", opts, tmp_path / "r", video=False)
+    labels = [json.loads(p.read_text()) for p in sorted((tmp_path / "r" / "labels").glob("*.json"))]
+    assert summary["frames"] == len(labels) == 9
+    expected = [math.ceil(k / 60.0 / CONTROL_PERIOD_S - 1e-6) * CONTROL_PERIOD_S for k in range(9)]
+    np.testing.assert_allclose([lab["time_s"] for lab in labels], expected, atol=1e-9)
+    assert expected[5] == expected[6]                        # frames 5 and 6 are both due at the 0.1 s tick
+    speeds = [lab["car_speed_mps"] for lab in labels]
+    assert speeds[0] == pytest.approx(30.0 / 3.6, abs=0.05) and speeds[5] == speeds[6]
+
+
 def test_dataset_is_well_formed_and_reproducible(tmp_path):
     runner = CliRunner()
     for name, seed in (("a", 5), ("b", 5), ("c", 6)):
