@@ -101,3 +101,34 @@ def test_in_path_collision_is_detected(paper_twin):
 def test_bad_scenarios_are_refused(kwargs, field):
     with pytest.raises(ValueError, match=field):
         BrakeScenario(**kwargs)
+
+
+def test_the_pedestrian_stands_the_distance_ahead_of_the_mount(paper_twin):
+    from twin.scenarios.braking import place_pedestrian
+    paper_twin.reset(speed_mps=8.0)
+    mount = paper_twin.mount_pos()
+    beside = place_pedestrian(paper_twin, BrakeScenario(pedestrian_distance_m=25.0))
+    assert beside.x_m == pytest.approx(mount[0] + 25.0) and beside.y_m == pytest.approx(mount[1])
+    assert abs(beside.y_m) > 0.1                                     # the roof-rack mount is off the centre line
+    assert np.isnan(beside.s_m)                                      # a straight road: gaps in x
+    assert (beside.width_m, beside.depth_m) == paper_twin.pedestrians.target_dims(0)[1:]   # the ISO target
+    in_path = place_pedestrian(paper_twin, BrakeScenario(pedestrian_in_path=True))
+    assert in_path.y_m == 0.0
+    assert paper_twin.pedestrians.specs[0].motion.start == (in_path.x_m, 0.0)
+    place_pedestrian(paper_twin, BrakeScenario(perception="camera"))
+    assert paper_twin.pedestrians.specs[0].motion.heading_rad == pytest.approx(np.pi)   # faces the camera
+
+
+def test_an_on_command_hook_sees_every_applied_command_and_its_error_ends_the_run(paper_twin):
+    seen = []
+    run = run_brake(BrakeScenario(), paper_twin, on_command=lambda t, cmd: seen.append((t, cmd)))
+    times = [t for t, _ in seen]
+    assert len(seen) == (len(run.trace) + 1) // 2                  # 50 Hz commands, 100 Hz trace
+    assert times == pytest.approx(list(run.column("time_s")[::2]))
+    assert any(cmd.brake.value > 0.0 for _, cmd in seen)
+
+    def boom(t, cmd):
+        if t > 0.1:
+            raise RuntimeError("bus gone")
+    with pytest.raises(RuntimeError, match="bus gone"):
+        run_brake(BrakeScenario(), paper_twin, on_command=boom)

@@ -103,3 +103,25 @@ def test_pedestrian_in_path_is_not_hit_thanks_to_the_self_occlusion_mask():
     gap = run.column("gap_m")[-1]
     assert not run.collision and 4.0 <= gap <= 6.0, gap
     assert run.camera.pipeline.self_mask.any()
+
+
+def _imports(module):
+    """(module imported, at module level?) for every import statement of ``module``'s source."""
+    import ast
+    import importlib
+    path = importlib.util.find_spec(module).origin
+    tree = ast.parse(open(path, encoding="utf-8").read())
+    top = set(map(id, tree.body))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            out.append((node.module, id(node) in top))
+        elif isinstance(node, ast.Import):
+            out.extend((a.name, id(node) in top) for a in node.names)
+    return out
+
+
+def test_braking_imports_the_camera_loop_one_way_only():
+    assert ("twin.scenarios.camera_loop", True) in _imports("twin.scenarios.braking")
+    assert not [m for m, _ in _imports("twin.scenarios.camera_loop") if m.startswith("twin.scenarios")]
+    assert not [m for m, top in _imports("twin.scenarios.braking") if not top]   # no lazy imports either

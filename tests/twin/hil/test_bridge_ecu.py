@@ -54,6 +54,17 @@ def test_closed_loop_over_the_bus_stops_at_the_plain_twin_gap(paper_twin, buses)
     assert run.brake_onset_time_s == pytest.approx(plain.brake_onset_time_s, abs=0.05)
 
 
+def test_closed_loop_rows_run_on_the_lock_step_clock_and_steering_scenarios_are_refused(paper_twin, buses):
+    bridge, ecu = _pair(paper_twin, buses)
+    run = run_closed_loop(BrakeScenario(max_time_s=0.5), paper_twin, bridge, ecu)
+    assert run.end_reason == "timeout" and run.stop_time_s is None
+    assert run.column("time_s").tolist() == [k * 0.02 for k in range(26)]      # exact multiples, both ends
+    assert run.bridge["ticks"] == 26 and run.ecu["commands"]["brake"] == 26
+    for bad in ({"road": "curved", "lateral": "keep"}, {"lateral": "keep"}, {"perception": "noisy"}):
+        with pytest.raises(ValueError, match=next(iter(bad)) if "perception" in bad else "lateral"):
+            run_closed_loop(BrakeScenario(**bad), paper_twin, bridge, ecu)
+
+
 def test_timeout_after_the_bridge_pauses_150_ms(paper_twin, buses):
     bridge, ecu = _pair(paper_twin, buses)
     loop = LockStep(bridge, ecu, lambda t, fb: HOLD)
