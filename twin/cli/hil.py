@@ -35,7 +35,7 @@ def _open_bus(can_interface: str, can_channel: str, bitrate: int, dry_run: bool 
     """The bus configuration and the open bus (None in dry-run); a channel that cannot open ends with exit 1."""
     from controllers.dbw.bus import BusConfig, open_bus
     from controllers.dbw.errors import BusOpenError
-    with config_errors({"interface": "--can-interface", "channel": "--can-channel", "bitrate": "--bitrate"}):
+    with config_errors({}):        # BusConfig's messages name the options already
         cfg = BusConfig(can_interface, can_channel, int(bitrate))
     if dry_run:
         return cfg, None

@@ -383,9 +383,11 @@ def usage_error(err: Exception, fields: Mapping[str, str]) -> click.UsageError:
         parts.append(str(err))
     text = _one_line("; ".join(parts))
     for field in sorted(fields, key=len, reverse=True):
-        option = fields[field]
-        text = re.sub(rf"(?<![\w-]){re.escape(field)}=(\S+?)([,;:]?(?:\s|$))", rf"{option} \1\2", text)
-        text = re.sub(rf"(?<![\w-]){re.escape(field)}(?![\w])", option, text)
+        option, f = fields[field], re.escape(field)
+        text = re.sub(rf"(?<![\w-]){f}=(\S+?)([,;:]?(?:\s|$))", rf"{option} \1\2", text)   # field=value
+        text = re.sub(rf"(?<![\w-])'{f}'", option, text)                                   # 'field'
+        if "_" in field:        # an identifier, never an English word ("road", "seed" stay as written)
+            text = re.sub(rf"(?<![\w-]){f}(?![\w])", option, text)
     return click.UsageError(text)
 
 

@@ -66,7 +66,7 @@ def test_usage_error_of_a_plain_value_error():
     err = o.usage_error(ValueError("duration_s=0.01 at fps=15: shorter than one frame; allowed duration_s ≥ 1/fps"),
                         {"duration_s": "--duration", "fps": "--fps"})
     assert err.format_message() == ("--duration 0.01 at --fps 15: shorter than one frame; allowed --duration ≥ "
-                                    "1/--fps")
+                                    "1/fps")
 
 
 def test_constants_match_the_domain():
@@ -107,3 +107,9 @@ def test_config_classes_refuse_runs_that_write_no_frame():
     with pytest.raises(ValueError, match="shorter than one frame"):
         SceneOptions(duration_s=0.01, fps=15.0)
     SceneOptions(duration_s=1 / 15, fps=15.0)
+
+
+def test_usage_error_leaves_english_words_alone():
+    err = o.usage_error(ValueError("road='curved': maneuver 'step' runs on a straight road only"),
+                        {"road": "--road", "maneuver": "--maneuver"})
+    assert err.format_message() == "--road 'curved': maneuver 'step' runs on a straight road only"
