@@ -322,19 +322,13 @@ class BrakeTask(Task):
         self.sensor_s = self.control_s = 0.0
 
     def sense(self, time_s: float, state: VehicleState) -> None:
-        """Speed, gaps along the road (mount → pedestrian centre, bumper → near face) and the lane pose."""
+        """Speed, the gap along the road (sensor mount → pedestrian centre) and the lane pose."""
         self.speed_mps = state.speed_mps
-        ped = self.ped
         if self.curved:
-            road = self.road
-            self.s_hint_m, _ = road.to_road(state.mount_x_m, state.mount_y_m, self.s_hint_m)
-            self.gap_m = ped.s_m - self.s_hint_m
-            bumper = self.twin.bumper_pos()
-            self.bumper_gap_m = (ped.s_m - self.half_depth_m
-                                 - road.to_road(float(bumper[0]), float(bumper[1]), self.s_hint_m)[0])
+            self.s_hint_m, _ = self.road.to_road(state.mount_x_m, state.mount_y_m, self.s_hint_m)
+            self.gap_m = self.ped.s_m - self.s_hint_m
         else:
-            self.gap_m = ped.x_m - state.mount_x_m
-            self.bumper_gap_m = ped.x_m - self.half_depth_m - state.bumper_x_m
+            self.gap_m = self.ped.x_m - state.mount_x_m
         if self.lane is not None:
             self.lane.sense(state, self.s_hint_m)
 
@@ -356,7 +350,19 @@ class BrakeTask(Task):
         self.throttle_pedal = cmd.throttle.value if cmd.throttle.cmd_type == CmdType.PEDAL else 0.0
 
     def record(self, time_s: float, state: VehicleState) -> tuple:
-        """One row of :data:`TRACE_COLUMNS` (``accel_mps2`` is filled in after the run)."""
+        """The bumper gap (bumper → the pedestrian's near face), then one row of :data:`TRACE_COLUMNS`
+        (``accel_mps2`` is filled in after the run).
+
+        The bumper gap and the row's positions are read after :meth:`act`: a camera frame's render runs the
+        kinematics (positions at the state the physics integrated to) and refreshes the shared state.
+        """
+        ped = self.ped
+        if self.curved:
+            bumper = self.twin.bumper_pos()
+            self.bumper_gap_m = (ped.s_m - self.half_depth_m
+                                 - self.road.to_road(float(bumper[0]), float(bumper[1]), self.s_hint_m)[0])
+        else:
+            self.bumper_gap_m = ped.x_m - self.half_depth_m - state.bumper_x_m
         out, act, lane = self.node.last, self.act_state, self.lane
         return (time_s, state.mount_x_m - self.x_mount0_m, self.speed_mps, math.nan, self.gap_m, self.measured_m,
                 self.stamp_s, self.bumper_gap_m, out.reference_speed_mps, out.force_n, self.brake_pedal,
