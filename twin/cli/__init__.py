@@ -21,6 +21,7 @@ any work. Domain modules are imported inside the command functions, so ``twin --
 from __future__ import annotations
 
 import click
+from click.exceptions import NoArgsIsHelpError
 
 CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 110}
 
@@ -33,8 +34,8 @@ class OneLineUsageError(click.UsageError):
         click.echo(f"{where}: error: {' '.join(self.format_message().split())}", file=file, err=True)
 
 
-def _one_line(err: click.UsageError) -> OneLineUsageError:
-    if isinstance(err, OneLineUsageError):
+def _one_line(err: click.UsageError) -> click.UsageError:
+    if isinstance(err, (OneLineUsageError, NoArgsIsHelpError)):   # a bare `twin` / `twin bench` shows its help
         return err
     return OneLineUsageError(err.format_message(), ctx=err.ctx)
 
@@ -46,13 +47,19 @@ class TwinGroup(click.Group):
         try:
             return super().make_context(info_name, args, parent=parent, **extra)
         except click.UsageError as err:
-            raise _one_line(err) from None
+            converted = _one_line(err)
+            if converted is err:
+                raise
+            raise converted from None
 
     def invoke(self, ctx):  # noqa: D102 - click API
         try:
             return super().invoke(ctx)
         except click.UsageError as err:
-            raise _one_line(err) from None
+            converted = _one_line(err)
+            if converted is err:
+                raise
+            raise converted from None
 
 
 @click.group(cls=TwinGroup, context_settings=CONTEXT_SETTINGS)

@@ -94,3 +94,9 @@ def test_every_command_has_help_with_its_options():
         for p in cmd.params:
             if isinstance(p, click.Option) and not p.hidden:
                 assert p.opts[0] in res.output, (path, p.opts[0])
+
+
+def test_a_bare_group_still_shows_its_help():
+    for args in ([], ["bench"]):
+        res = CliRunner().invoke(main, args)
+        assert "Commands:" in res.output and "Usage:" in res.output, res.output
