@@ -1,6 +1,5 @@
 """Bridge and simulated ECU back to back on python-can virtual buses, lock-stepped in simulated time."""
 import logging
-import math
 
 import can
 import numpy as np
