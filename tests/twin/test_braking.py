@@ -132,3 +132,9 @@ def test_an_on_command_hook_sees_every_applied_command_and_its_error_ends_the_ru
             raise RuntimeError("bus gone")
     with pytest.raises(RuntimeError, match="bus gone"):
         run_brake(BrakeScenario(), paper_twin, on_command=boom)
+
+
+@pytest.mark.parametrize("radius_m", [10.0, -19.9, 6000.0])
+def test_radius_is_checked_on_a_straight_road_too(radius_m):
+    with pytest.raises(ValueError, match="allowed 20 ≤ \\|radius\\| ≤ 5000 m"):
+        BrakeScenario(radius_m=radius_m)

@@ -210,3 +210,9 @@ def test_lane_trace_rows_are_trace_ticks_and_the_command_changes_at_control_tick
     assert np.array_equal(steer[held], steer[k[held] - 1])
     assert np.count_nonzero(np.diff(steer[::5])) > 10        # the controller does steer off the offset
     np.testing.assert_allclose(run.column("measurement_stamp_s"), 0.02 * (k // 5), atol=1e-9)
+
+
+@pytest.mark.parametrize("radius_m", [10.0, -19.9, 6000.0])
+def test_lane_radius_is_checked_on_a_straight_road_too(radius_m):
+    with pytest.raises(ValueError, match="allowed 20 ≤ \\|radius\\| ≤ 5000 m"):
+        LaneScenario(maneuver="keep", radius_m=radius_m)

@@ -103,17 +103,13 @@ def run_ecu(ecu: SimulatedEcu, duration_s: float, ped_x_m: float, clock=None, re
 def run_ecu_realtime(bus, bus_cfg, ecfg: EcuConfig, speed_mps: float, pedestrian_distance_m: float, surface: str,
                      ideal: bool, duration_s: float, out: Optional[Path], log_path: Optional[Path]) -> dict:
     """The ``twin ecu`` command: returns the ECU summary (also written to ``OUT/ecu.json``)."""
-    from twin.scene.pedestrian import Motion
-    from twin.scenarios.braking import BrakeScenario, scene_for
+    from twin.scenarios.braking import BrakeScenario, place_pedestrian, scene_for
     from twin.sim import Twin
     cfg = BrakeScenario(speed_mps=max(speed_mps, 1e-3), pedestrian_distance_m=pedestrian_distance_m,
                         stop_distance_m=0.0, surface=surface, ideal=ideal)
     twin = Twin(scene_for(cfg))
     twin.reset(speed_mps=speed_mps)
-    mount0 = twin.mount_pos()
-    ped_x = float(mount0[0] + pedestrian_distance_m)
-    twin.pedestrians.set_motion(0, Motion(start=(ped_x, float(mount0[1])), heading_rad=0.0))
-    twin.pedestrians.update(0.0)
+    ped_x = place_pedestrian(twin, cfg).x_m
     with ExitStack() as stack:
         tmp = stack.enter_context(atomic_output_dir(Path(out))) if out is not None else None
         if log_path is None and tmp is not None:

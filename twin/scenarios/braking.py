@@ -96,8 +96,8 @@ class BrakeScenario(BaseModel):
     def _cross_checks(self) -> "BrakeScenario":
         if self.road == "curved" and self.lateral != "keep":
             raise ValueError("road='curved' needs lateral='keep' (--lateral keep): nothing else steers the car")
-        if self.road == "curved" and not abs(self.radius_m) >= 20.0:
-            raise ValueError(f"radius_m={self.radius_m}: allowed |radius| ≥ 20 m (sign: left > 0, right < 0)")
+        if not 20.0 <= abs(self.radius_m) <= 5000.0:  # checked on a straight road too: one rule, one message
+            raise ValueError(f"radius_m={self.radius_m}: allowed 20 ≤ |radius| ≤ 5000 m (sign: left > 0, right < 0)")
         if self.lateral == "keep" and self.perception == "camera":
             raise ValueError("lateral='keep' works with perception 'truth' or 'noisy' (the camera's pedestrian "
                              "gate assumes a straight road); camera lane keeping is `twin lane --perception camera`")

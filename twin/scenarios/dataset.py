@@ -168,7 +168,7 @@ def _randomise(v: _Variant, rng: np.random.Generator, cfg: DatasetConfig) -> Non
 def generate_dataset(cfg: DatasetConfig, out: Path, progress: bool = True) -> dict:
     """Render ``cfg.n`` randomised frames with labels into ``out`` (atomically); returns the manifest."""
     variants: dict[tuple, _Variant] = {}
-    n_val = int(round(cfg.n * cfg.val_fraction))
+    n_val = cfg.n_val_images
     counts = {"train": 0, "val": 0, "yolo_boxes": 0, "empty_frames": 0}
     iterator = range(cfg.n)
     if progress:

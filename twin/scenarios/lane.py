@@ -16,9 +16,10 @@ from typing import Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from controllers.common import GRAVITY_MPS2, wrap_angle
+from controllers.common import wrap_angle
 from controllers.dbw import DbwCommand
 from controllers.lateral import LateralConfig, LateralController, LateralMeasurement
+from controllers.dbw.controller_node import speed_hold_feedforward
 from controllers.driver import SpeedHoldDriver
 from twin.loop import Rates, Task, run_loop
 from twin.metrics import filtered_accel
@@ -89,8 +90,8 @@ class LaneScenario(BaseModel):
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "LaneScenario":
-        if self.road == "curved" and not abs(self.radius_m) >= 20.0:
-            raise ValueError(f"radius_m={self.radius_m}: allowed |radius| ≥ 20 m (sign: left > 0, right < 0)")
+        if not 20.0 <= abs(self.radius_m) <= 5000.0:  # checked on a straight road too: one rule, one message
+            raise ValueError(f"radius_m={self.radius_m}: allowed 20 ≤ |radius| ≤ 5000 m (sign: left > 0, right < 0)")
         if self.maneuver != "keep" and self.road != "straight":
             raise ValueError(f"road={self.road!r}: maneuver {self.maneuver!r} runs on a straight road only")
         if self.maneuver != "keep" and self.perception != "truth":
@@ -267,10 +268,9 @@ def run_lane(cfg: LaneScenario, twin: Optional[Twin] = None, video_path=None) ->
     truth = _TruthLane(road, course, START_S_M)
     ctl = LateralController(controller_config(cfg, twin))
     veh = twin.config.vehicle
-    resist_n = (veh.aero.drag_coeff_n_s2_m2 * cfg.speed_mps ** 2
-                + veh.tire.rolling_resistance * twin.total_mass_kg * GRAVITY_MPS2)
-    driver = SpeedHoldDriver(cfg.speed_mps, feedforward_fraction=resist_n * twin.wheel_radius_m
-                             / veh.powertrain.max_wheel_torque_nm)
+    driver = SpeedHoldDriver(cfg.speed_mps, feedforward_fraction=speed_hold_feedforward(
+        cfg.speed_mps, twin.total_mass_kg, twin.wheel_radius_m, veh.aero.drag_coeff_n_s2_m2,
+        veh.tire.rolling_resistance, veh.powertrain.max_wheel_torque_nm))
     camera = None
     if cfg.perception == "camera":
         from twin.sensors.lane_camera import LaneCamera
