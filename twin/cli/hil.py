@@ -172,6 +172,6 @@ def can_decode(log: Path, out: Path, no_plots: bool) -> None:
     try:
         s = decode_log(log, out, plots=not no_plots)
     except HilConfigError as err:
-        raise click.BadParameter(" ".join(str(err).split()), param_hint="'LOG'") from None
+        raise click.UsageError(" ".join(str(err).split())) from None
     click.echo(f"{s['frames']} frames, {s['decoded']} decoded in {len(s['messages'])} messages, "
                f"{s['malformed_total']} malformed or unknown; written {out}/")
