@@ -1,0 +1,33 @@
+"""The one error type of the OpenSCENARIO / OpenDRIVE reader."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+
+class ScenarioError(ValueError):
+    """A scenario file the twin cannot run: the message names the element (or parameter), the file and,
+    where known, the line.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong.
+    path : Path or str, optional
+        The file.
+    line : int, optional
+        The line in that file (lxml's ``sourceline``).
+    """
+
+    def __init__(self, message: str, path: Optional[Path | str] = None, line: Optional[int] = None) -> None:
+        where = ""
+        if path is not None:
+            where = f" ({path}" + (f", line {line}" if line is not None else "") + ")"
+        super().__init__(message + where)
+        self.path, self.line = path, line
+
+
+def at(element, message: str) -> ScenarioError:
+    """A :class:`ScenarioError` located at an lxml ``element`` (its document's file and its line)."""
+    tree = element.getroottree()
+    return ScenarioError(message, tree.docinfo.URL, element.sourceline)
