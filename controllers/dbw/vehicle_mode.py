@@ -27,7 +27,8 @@ from perception.tracking.tracker import EgoPose
 from controllers.dbw.bridge import DbwBridge
 from controllers.dbw.controller_node import BrakeTestController
 from controllers.dbw.errors import HilConfigError
-from controllers.range_gate import nearest_in_path_range
+from controllers.aeb import PathConflictPredictor
+from controllers.range_gate import aeb_config_for_corridor, conflict_range
 
 
 def camera_from_rig(rig, width_px: int, height_px: int) -> PinholeCamera:
@@ -97,14 +98,21 @@ class VehicleConfig:
     perception_deadline_s : float
         Longest time without a processed frame before the bridge fails safe, s.
     corridor_half_width_m : float
-        Pedestrians within this lateral distance of the car's centre line are braked for, m.
+        Half-width of the car's swept path about its centre line, m: pedestrians predicted inside it when
+        the car gets there are braked for (:mod:`controllers.aeb`, straight course: no yaw rate here).
     report_timeout_s : float
         Longest age of the speed report before the controller stops producing (→ the bridge's deadline), s.
+    car_half_width_m : float
+        Half the car's width, m (the MKZ: 1.864 / 2).
+    front_x_m : float
+        The front bumper's x in the car frame, m (the MKZ: 2.4249).
     """
 
     perception_deadline_s: float = 0.5
     corridor_half_width_m: float = 2.5
     report_timeout_s: float = 0.1
+    car_half_width_m: float = 0.932
+    front_x_m: float = 2.4249
 
     def __post_init__(self) -> None:
         if not (0.05 <= self.perception_deadline_s <= 5.0):
@@ -113,6 +121,10 @@ class VehicleConfig:
             raise HilConfigError(f"corridor_half_width_m={self.corridor_half_width_m!r}: allowed range (0, 10] m")
         if not (0.02 <= self.report_timeout_s <= 1.0):
             raise HilConfigError(f"report_timeout_s={self.report_timeout_s!r}: allowed range [0.02, 1] s")
+        try:
+            aeb_config_for_corridor(self.car_half_width_m, self.corridor_half_width_m, self.front_x_m, 0.0, 0.0)
+        except ValueError as err:
+            raise HilConfigError(str(err)) from None
 
 
 class VehicleLoop:
@@ -139,6 +151,9 @@ class VehicleLoop:
         self.bridge, self.frames, self.pipeline, self.node, self.config = bridge, frames, pipeline, controller, config
         self.synchronous = synchronous
         self.mount_x_m = float(pipeline.camera.position_in_car_m[0])
+        self.mount_y_m = float(pipeline.camera.position_in_car_m[1])
+        self.predictor = PathConflictPredictor(aeb_config_for_corridor(
+            config.car_half_width_m, config.corridor_half_width_m, config.front_x_m, self.mount_x_m, self.mount_y_m))
         self._lock = threading.Lock()
         self._latest: Optional[RangeMeasurement] = None
         self._last_frame_s: Optional[float] = None   # controller clock time the last frame finished
@@ -164,8 +179,8 @@ class VehicleLoop:
         with self._lock:
             pose = self._pose
         res = self.pipeline.process(rgb, now_s, pose)
-        meas = nearest_in_path_range(res, res.stamp_s, self.mount_x_m, self.config.corridor_half_width_m,
-                                    self.pipeline.tracker is not None)
+        meas = conflict_range(res, res.stamp_s, self.mount_x_m, self.mount_y_m, self.predictor, pose.speed_mps, 0.0,
+                              None, self.pipeline.tracker is not None)
         with self._lock:
             if meas is not None:
                 self._latest = meas

@@ -47,7 +47,10 @@ class TrackEstimate:
 
     ``longitudinal_m`` is the distance ahead along the car's heading (what the braking controller
     uses), ``range_m`` the straight-line distance; ``*_rate_mps`` their time derivatives; ``var_*``
-    their variances (m², (m/s)²) from the filter covariance.
+    their variances (m², (m/s)²) from the filter covariance. ``velocity_x_mps``, ``velocity_y_mps`` are the
+    pedestrian's velocity over ground expressed in the car frame; ``var_position_m2`` and
+    ``var_velocity_m2s2`` the largest eigenvalues of the position and velocity covariances (for the AEB
+    predictor, :mod:`controllers.aeb`).
     """
 
     track_id: int
@@ -61,6 +64,10 @@ class TrackEstimate:
     var_longitudinal_rate_m2s2: float
     var_range_m2: float
     var_range_rate_m2s2: float
+    velocity_x_mps: float = 0.0
+    velocity_y_mps: float = 0.0
+    var_position_m2: float = 0.0
+    var_velocity_m2s2: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -197,5 +204,9 @@ class PedestrianTracker:
         j_rng = np.array([u[0], u[1], 0.0, 0.0])
         j_rng_rate = np.array([0.0, 0.0, u[0], u[1]])
         var = lambda j: float(j @ tr.P @ j)  # noqa: E731
+        vx, vy = c * tr.x[2] + s * tr.x[3], -s * tr.x[2] + c * tr.x[3]
+        var_pos = float(np.linalg.eigvalsh(tr.P[:2, :2])[-1])
+        var_vel = float(np.linalg.eigvalsh(tr.P[2:, 2:])[-1])
         return TrackEstimate(tr.track_id, tr.stamp_s, float(lon), float(lat), float(rng), float(lon_rate), rng_rate,
-                             var(j_lon), var(j_lon_rate), var(j_rng), var(j_rng_rate))
+                             var(j_lon), var(j_lon_rate), var(j_rng), var(j_rng_rate), float(vx), float(vy),
+                             var_pos, var_vel)

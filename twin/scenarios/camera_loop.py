@@ -73,7 +73,10 @@ class CameraLoop:
         self.pipeline = make_pipeline(model, detector=detector, box3d=box3d, tracker=tracker,
                                       self_mask=self.cam.self_mask())
         self.mount_x_m = float(model.position_in_car_m[0])
+        self.mount_y_m = float(model.position_in_car_m[1])
         self._noise = np.random.default_rng([seed, 0x0015E])
+        self.lane_curvature_1pm: float | None = None
+        """The latest delivered lane curvature (1/m) when a lane camera shares the frames, else None."""
         self.rows: list[dict] = []
         self.render_ms: list[float] = []
         self._writer = None
@@ -81,7 +84,12 @@ class CameraLoop:
             self._writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), params.rate_hz,
                                            (rig.width_px, rig.height_px))
         self.sensor = CameraRange(self.pipeline, render=self._render, pose=self._pose, mount_x_m=self.mount_x_m,
-                                  params=params, on_frame=self._on_frame)
+                                  params=params, on_frame=self._on_frame, mount_y_m=self.mount_y_m,
+                                  yaw_rate=lambda: twin.yaw_rate_rad_s, curvature=self._curvature)
+
+    def _curvature(self):
+        """The lane's curvature for the AEB course (1/m), or None without a lane estimate."""
+        return self.lane_curvature_1pm
 
     def _render(self) -> np.ndarray:
         t0 = time.perf_counter()

@@ -7,11 +7,16 @@ simulation time. It reaches the controller after a latency: ``fixed`` (``fixed_l
 default, deterministic) or ``measured`` (the wall-clock time the perception step took on this machine,
 so the run depends on the machine's speed).
 
-Which pedestrian: the nearest one ahead whose lateral offset from the car's centre line is within
-``corridor_half_width_m`` (the paper's pedestrian stands in line with the sensor mount, 1.40 m right of
-the centre line; one in the car's path is at 0). The distance given to the controller is the
-longitudinal distance from the sensor mount (the paper's measure): with the tracker, the confirmed
-track's; with ``tracker=False`` the frame's fused range projected on the car's axis.
+Which pedestrian: the nearest path conflict of :class:`~controllers.aeb.PathConflictPredictor`
+(:func:`~controllers.range_gate.conflict_range`). The tracker's tracks (position, ground velocity and
+their variances) are predicted at constant velocity over the horizon against the car's course (an arc of
+the lane's curvature when ``curvature`` is given, else of yaw rate / speed); the swept path reaches
+``corridor_half_width_m`` each side of the car's centre line (the paper's pedestrian stands in line with
+the sensor mount, 1.40 m right of the centre line; one in the car's path is at 0). The distance given to
+the controller is the arc length along that course from the sensor mount to the conflict point (on a
+straight road and for a standing pedestrian: the longitudinal distance from the mount, the paper's
+measure); its variance and rate are the track's longitudinal ones. With ``tracker=False`` the frame's
+fused observations are used, taken as standing.
 
 The tracker works in an odometry frame; the car's pose comes from the twin's state (on the car it
 would come from wheel odometry and the yaw rate).
@@ -26,8 +31,9 @@ from typing import Literal, Optional
 
 import numpy as np
 
+from controllers.aeb import PathConflictPredictor
 from controllers.longitudinal import RangeMeasurement
-from controllers.range_gate import nearest_in_path_range
+from controllers.range_gate import aeb_config_for_corridor, conflict_range
 from perception.pipeline import FrameResult, PerceptionPipeline
 
 
@@ -45,13 +51,26 @@ class CameraRangeParams:
         Capture + inference latency of the ``fixed`` model, s (assumed: one 15 Hz frame of capture and
         transport plus ≈ 35 ms of inference).
     corridor_half_width_m : float
-        Pedestrians within this lateral distance of the car's centre line are braked for, m.
+        Half-width of the car's swept path about its centre line, m: pedestrians predicted inside it when
+        the car gets there are braked for (:mod:`controllers.aeb`).
+    car_half_width_m : float
+        Half the car's width, m (the MKZ: 1.864 / 2).
+    front_x_m : float
+        The front bumper's x in the car frame, m (the MKZ: 2.4249).
+    horizon_s : float
+        Prediction horizon of the path-conflict predictor, s.
+    n_sigma : float
+        Standard deviations of a track's predicted position that widen the path test.
     """
 
     rate_hz: float = 15.0
     latency: Literal["fixed", "measured"] = "fixed"
     fixed_latency_s: float = 0.10
     corridor_half_width_m: float = 2.5
+    car_half_width_m: float = 0.932
+    front_x_m: float = 2.4249
+    horizon_s: float = 4.0
+    n_sigma: float = 2.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 60.0):
@@ -62,6 +81,8 @@ class CameraRangeParams:
             raise ValueError(f"fixed_latency_s={self.fixed_latency_s!r}: allowed range [0, 1] s")
         if not (math.isfinite(self.corridor_half_width_m) and 0.0 < self.corridor_half_width_m <= 10.0):
             raise ValueError(f"corridor_half_width_m={self.corridor_half_width_m!r}: allowed range (0, 10] m")
+        aeb_config_for_corridor(self.car_half_width_m, self.corridor_half_width_m, self.front_x_m, 0.0, 0.0,
+                                horizon_s=self.horizon_s, n_sigma=self.n_sigma)  # refuses bad values
 
 
 @dataclass
@@ -79,9 +100,11 @@ class FrameRecord:
 class CameraRange:
     """Range source driven by rendered frames; call :meth:`poll` every control tick.
 
-    ``render`` returns the current RGB frame; ``pose`` the car's :class:`EgoPose` now; ``mount_x_m`` the
-    sensor mount's x in the car frame (distances are measured from it); ``on_frame(record)``, if given,
-    is called after each frame (video, ground truth).
+    ``render`` returns the current RGB frame; ``pose`` the car's :class:`EgoPose` now; ``mount_x_m`` and
+    ``mount_y_m`` the sensor mount in the car frame (distances are measured from it; the MKZ's is 1.40 m
+    right of the centre line); ``on_frame(record)``, if given, is called after each frame (video, ground
+    truth); ``yaw_rate()``, if given, the car's yaw rate now (rad/s; else 0); ``curvature()``, if given,
+    the lane's curvature now (1/m, or None when unknown) for the car's course.
     """
 
     pipeline: PerceptionPipeline
@@ -90,10 +113,20 @@ class CameraRange:
     mount_x_m: float
     params: CameraRangeParams = field(default_factory=CameraRangeParams)
     on_frame: object = None
+    mount_y_m: float = -1.40
+    yaw_rate: object = None
+    curvature: object = None
     frames: list[FrameRecord] = field(default_factory=list, init=False)
     _next_frame_s: float = field(default=0.0, init=False)
     _in_flight: deque = field(default_factory=deque, init=False)
     _latest: Optional[RangeMeasurement] = field(default=None, init=False)
+    predictor: PathConflictPredictor = field(init=False)
+
+    def __post_init__(self) -> None:
+        p = self.params
+        self.predictor = PathConflictPredictor(aeb_config_for_corridor(
+            p.car_half_width_m, p.corridor_half_width_m, p.front_x_m, self.mount_x_m, self.mount_y_m,
+            horizon_s=p.horizon_s, n_sigma=p.n_sigma))
 
     def observe(self, time_s: float) -> None:
         """Take and process a frame if one is due at ``time_s``."""
@@ -103,9 +136,12 @@ class CameraRange:
         self._next_frame_s += period * max(1, math.floor((time_s - self._next_frame_s) / period) + 1)
         rgb = self.render()
         t0 = time.perf_counter()
-        res = self.pipeline.process(rgb, time_s, self.pose())
-        meas = nearest_in_path_range(res, time_s, self.mount_x_m, self.params.corridor_half_width_m,
-                                    self.pipeline.tracker is not None)
+        ego = self.pose()
+        res = self.pipeline.process(rgb, time_s, ego)
+        yaw_rate = float(self.yaw_rate()) if self.yaw_rate is not None else 0.0
+        curvature = self.curvature() if self.curvature is not None else None
+        meas = conflict_range(res, time_s, self.mount_x_m, self.mount_y_m, self.predictor, ego.speed_mps, yaw_rate,
+                              curvature, self.pipeline.tracker is not None)
         wall = time.perf_counter() - t0
         latency = self.params.fixed_latency_s if self.params.latency == "fixed" else wall
         if meas is not None:
