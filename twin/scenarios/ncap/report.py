@@ -1,0 +1,194 @@
+"""One self-contained HTML report of a pedestrian sweep: calculator score, Euro NCAP grids, regulation verdicts.
+
+The page holds no external reference: every figure is a matplotlib PNG inlined as a base64 ``data:``
+URI and the style sheet is inline. For each test (CPNA, CPFA, CPNCO, CPLA) and lighting (day, night)
+there is one grid as Euro NCAP draws it, ego speed in rows and impact location in columns, each cell
+in its band colour with the impact speed [km/h] written in it (cells not run are left white).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from pathlib import Path
+from typing import Any, Mapping, Optional
+
+from twin.scenarios.ncap.verdicts import PEDESTRIAN_TESTS, verdict
+
+LIGHTINGS = ("Sunny", "Night")
+BASE_SPEEDS_KPH = (10, 20, 30, 40, 50, 60)
+#: Impact-location header of the calculator's prediction matrices (columns E..K of the template) [%].
+_TEMPLATE_LOCATIONS_PCT = (100, 90, 75, 50, 25, 10, 0)
+_BAND_RANK = {"green": 0, "yellow": 1, "orange": 2, "brown": 3, "red": 4}
+
+
+def grid_locations_pct(scenario_id: str) -> list:
+    """Impact locations [%] of a test's matrix, in the calculator's column order.
+
+    Parameters
+    ----------
+    scenario_id : str
+        ``CPNA``, ``CPFA``, ``CPNCO`` or ``CPLA``.
+
+    Returns
+    -------
+    list of int
+    """
+    from euroncap_rating_2026.crash_avoidance import data_model
+
+    index = data_model.MATRIX_INDICES[f"{scenario_id} day"]
+    first = index["start_col"] - 4
+    return list(_TEMPLATE_LOCATIONS_PCT[first:first + index["n_cols"]])
+
+
+def _band_rgb() -> dict:
+    from euroncap_rating_2026 import common
+
+    return {color.value: rgb for color, rgb in common.PREDICTION_COLOR_MAP.items()}
+
+
+def _grid_png(scenario_id: str, lighting: str, cells: Mapping[tuple, dict], speeds: list) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    locations = grid_locations_pct(scenario_id)
+    colours = _band_rgb()
+    fig = Figure(figsize=(1.0 + 0.9 * len(locations), 0.8 + 0.45 * len(speeds)), dpi=100)
+    ax = fig.add_subplot(1, 1, 1)
+    for i, speed in enumerate(speeds):
+        for j, location in enumerate(locations):
+            v = cells.get((scenario_id, lighting, speed, location))
+            face = (1.0, 1.0, 1.0) if v is None else colours.get(v["ncap_band"], (0.5, 0.5, 0.5))
+            ax.add_patch(Rectangle((j, i), 1, 1, facecolor=face, edgecolor="black", linewidth=0.8))
+            if v is not None:
+                ax.text(j + 0.5, i + 0.5, f"{v['impact_speed_kph']:.1f}", ha="center", va="center", fontsize=8)
+    ax.set_xlim(0, len(locations))
+    ax.set_ylim(len(speeds), 0)
+    ax.set_xticks([j + 0.5 for j in range(len(locations))], [f"{p}%" for p in locations])
+    ax.set_yticks([i + 0.5 for i in range(len(speeds))], [f"{s} km/h" for s in speeds])
+    ax.xaxis.tick_top()
+    ax.set_title(f"{scenario_id} {'day' if lighting == 'Sunny' else 'night'}: impact speed [km/h]", fontsize=9, pad=18)
+    ax.tick_params(length=0, labelsize=8)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    return buffer.getvalue()
+
+
+def _img(png: bytes, alt: str) -> str:
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+
+
+def _table(header: list, rows: list) -> str:
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape('' if c is None else str(c))}</td>" for c in row) + "</tr>"
+                   for row in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _fmt(value: Optional[float]) -> str:
+    return "-" if value is None else f"{value:g}"
+
+
+def build_html(results_rows: list, grading: Optional[Mapping[str, Any]]) -> str:
+    """The report page as a string (see :func:`write_report`).
+
+    Parameters
+    ----------
+    results_rows : list of dict
+        The sweep's rows.
+    grading : dict or None
+        :func:`twin.scenarios.ncap.grading.grade`'s result; None leaves the score section empty.
+
+    Returns
+    -------
+    str
+        A complete HTML document.
+    """
+    verdicts = [verdict(row) for row in results_rows]
+    cells: dict = {}
+    speeds = set(BASE_SPEEDS_KPH)
+    for v in verdicts:
+        if v["scenario_id"] not in PEDESTRIAN_TESTS or v["ncap_band"] is None:
+            continue
+        speeds.add(v["ncap_grid_speed_kph"])
+        key = (v["scenario_id"], v["lighting"], v["ncap_grid_speed_kph"], int(round(v["impact_location_pct"])))
+        old = cells.get(key)
+        if old is None or (_BAND_RANK[v["ncap_band"]], v["impact_speed_kph"]) > (
+                _BAND_RANK[old["ncap_band"]], old["impact_speed_kph"]):
+            cells[key] = v
+    speeds = sorted(speeds)
+
+    parts = ["<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>Euro NCAP pedestrian AEB report</title>",
+             "<style>body{font-family:sans-serif;margin:1.5em}table{border-collapse:collapse;margin:.5em 0}"
+             "td,th{border:1px solid #999;padding:2px 6px;font-size:12px}th{background:#eee}"
+             ".grids img{margin:4px;vertical-align:top}</style></head><body>",
+             "<h1>Euro NCAP 2026 pedestrian AEB: 2017 Lincoln MKZ digital twin</h1>",
+             f"<p>{len(verdicts)} runs.</p>", "<h2>Euro NCAP rating calculator</h2>"]
+    if grading:
+        parts.append(f"<p>{html.escape(str(grading.get('calculator')))} {html.escape(str(grading.get('calculator_version')))}: "
+                     f"Frontal Collisions, Pedestrian &amp; cyclist score <b>{_fmt(grading.get('pedestrian_cyclist_score'))}</b>"
+                     f" of {_fmt(grading.get('pedestrian_cyclist_max'))} points "
+                     f"(tests claimed: {html.escape(', '.join(grading.get('tests_claimed', [])))}; "
+                     f"{grading.get('verification_points')} verification points).</p>")
+        scenario_rows = []
+        for test, layers in sorted(grading.get("scenario_scores", {}).items()):
+            for layer, (score, maximum) in layers.items():
+                scenario_rows.append([test, layer, _fmt(score), _fmt(maximum)])
+        parts.append(_table(["Scenario", "Layer", "Score", "Max score"], scenario_rows))
+        parts.append(_table(["Stage element", "Stage subelement", "Score", "Max score"],
+                            [[t["stage_element"], t["stage_subelement"], _fmt(t["score"]), _fmt(t["max"])]
+                             for t in grading.get("test_scores", [])]))
+    else:
+        parts.append("<p>Not graded.</p>")
+
+    parts.append("<h2>Colour grids</h2><div class=\"grids\">")
+    for test in PEDESTRIAN_TESTS:
+        for lighting in LIGHTINGS:
+            png = _grid_png(test, lighting, cells, speeds)
+            parts.append(_img(png, f"{test} {lighting}"))
+    parts.append("</div>")
+
+    parts.append("<h2>FMVSS No. 127 and UN R152 verdicts</h2>")
+    rows = []
+    for v in sorted(verdicts, key=lambda v: (v["scenario_id"], v["lighting"], v["ego_speed_kph"], v["impact_location_pct"])):
+        rows.append([v["scenario_id"], v["lighting"], f"{v['ego_speed_kph']:g}", f"{v['impact_location_pct']:g}",
+                     f"{v['impact_speed_kph']:.2f}", f"{v['speed_reduction_kph']:.2f}", v["ncap_band"] or "-",
+                     v["fmvss127"]["result"], v["r152"]["result"],
+                     "-" if v["r152"]["max_impact_speed_kph"] is None else f"{v['r152']['max_impact_speed_kph']:g}"])
+    parts.append(_table(["Test", "Lighting", "Ego speed [km/h]", "Impact location [%]", "Impact speed [km/h]",
+                         "Speed reduction [km/h]", "Euro NCAP band", "FMVSS 127", "UN R152",
+                         "R152 max impact [km/h]"], rows))
+    parts.append("<p>FMVSS 127: no contact in S5.2.3 / S8.3, S8.5 conditions; UN R152 01 series para 5.2.2.4 M1 limits "
+                 "(see twin/scenarios/ncap/verdicts.py for the conditions applied).</p></body></html>")
+    return "".join(parts)
+
+
+def write_report(results_rows: list, grading: Optional[Mapping[str, Any]], out: Path) -> Path:
+    """Write the self-contained ``report.html`` atomically.
+
+    Parameters
+    ----------
+    results_rows : list of dict
+        The sweep's rows.
+    grading : dict or None
+        :func:`twin.scenarios.ncap.grading.grade`'s result.
+    out : Path
+        The HTML file to write (typically ``.../report.html``).
+
+    Returns
+    -------
+    Path
+        ``out``.
+    """
+    from twin.artifacts import atomic_output_file
+
+    text = build_html(results_rows, grading)
+    with atomic_output_file(out, suffixes=(".html",)) as tmp:
+        Path(tmp).write_text(text, encoding="utf-8")
+    return Path(out)
