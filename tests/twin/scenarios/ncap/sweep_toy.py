@@ -1,6 +1,6 @@
 """A toy run function for the sweep tests (importable by worker processes), and a sweep script.
 
-``python -m tests.twin.scenarios.ncap.sweep_toy OUT N WORKERS BACKEND DELAY_S`` runs
+``python -m tests.twin.scenarios.ncap.sweep_toy OUT N WORKERS BACKEND DELAY_S [FAIL_ON]`` runs
 :func:`toy_jobs` (``N`` jobs) with :func:`toy_run` into ``OUT``; the tests interrupt it.
 """
 from __future__ import annotations
@@ -65,7 +65,8 @@ def toy_jobs(n: int, **kwargs) -> list[Job]:
 def main(argv: list[str]) -> int:
     """The sweep script (see the module docstring)."""
     out, n, workers, backend, delay = Path(argv[0]), int(argv[1]), int(argv[2]), argv[3], float(argv[4])
-    jobs = toy_jobs(n, delay_s=delay, calls=str(out.parent / "calls.log"))
+    fail_on = int(argv[5]) if len(argv) > 5 else None
+    jobs = toy_jobs(n, delay_s=delay, fail_on=fail_on, calls=str(out.parent / "calls.log"))
     res = run_sweep(jobs, toy_run, out, workers=workers, backend=backend, progress=False)
     print(f"ran {res.ran} skipped {res.skipped} pid {os.getpid()}")
     return 0

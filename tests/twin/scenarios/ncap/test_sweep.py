@@ -1,0 +1,176 @@
+"""Parameter sweeps (``twin.scenarios.ncap.sweep``): folders, table, errors, resume, interruption, backends."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.csv as pcsv
+import pyarrow.parquet as pq
+import pytest
+
+from tests.twin.scenarios.ncap.sweep_toy import toy_jobs, toy_run
+from twin.artifacts import OutputError
+from twin.scenarios.ncap.sweep import PARAM_PREFIX, Job, run_sweep
+
+pytestmark = pytest.mark.timeout(120)
+REPO = Path(__file__).resolve().parents[4]
+
+
+def _calls(path: Path) -> list[int]:
+    return [int(x) for x in path.read_text().split()] if path.exists() else []
+
+
+def _table(out: Path) -> list[dict]:
+    return pq.read_table(out / "results.parquet").to_pylist()
+
+
+def _script(out: Path, n: int, workers: int, backend: str, delay_s: float, *more: str) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.Popen([sys.executable, "-m", "tests.twin.scenarios.ncap.sweep_toy", str(out), str(n),
+                             str(workers), backend, str(delay_s), *more], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+# ------------------------------------------------------------------------------------------------ jobs
+def test_job_id_is_a_readable_label_and_a_stable_hash_of_params_and_kwargs():
+    a = Job({"Ego_Speed": 20.0, "Ped Speed": "1.5"}, {"seed": 0})
+    assert a.job_id == Job({"Ego_Speed": 20.0, "Ped Speed": "1.5"}, {"seed": 0}).job_id
+    assert a.job_id.startswith("Ego_Speed=20_Ped-Speed=1.5-") and a.job_id.endswith(a.key) and len(a.key) == 10
+    assert Job({"Ego_Speed": 20.0, "Ped Speed": "1.5"}, {"seed": 1}).key != a.key
+    assert Job({"Ego_Speed": 25.0, "Ped Speed": "1.5"}, {"seed": 0}).key != a.key
+    assert "/" not in Job({"path": "a/b/../c"}).job_id
+    with pytest.raises(TypeError):
+        Job({"x": 1}, {"fn": object()})
+
+
+# ------------------------------------------------------------------------------------------------ a sweep
+@pytest.mark.parametrize("workers", [1, 2])
+def test_sweep_writes_a_folder_per_run_and_the_table_in_job_order(tmp_path, workers):
+    jobs = toy_jobs(5, seed=3)
+    res = run_sweep(jobs, toy_run, tmp_path / "s", workers=workers, progress=False)
+    assert (res.ran, res.skipped, res.n_ok, res.n_error) == (5, 0, 5, 0)
+    runs = tmp_path / "s" / "runs"
+    assert sorted(p.name for p in runs.iterdir()) == sorted(j.job_id for j in jobs)
+    for job in jobs:
+        record = json.loads((runs / job.job_id / "result.json").read_text())
+        assert record["status"] == "ok" and record["params"] == job.params and record["kwargs"]["seed"] == 3
+        assert (runs / job.job_id / "trace.csv").is_file()
+    rows = _table(tmp_path / "s")
+    assert [r["job_id"] for r in rows] == [j.job_id for j in jobs]
+    assert [r[PARAM_PREFIX + "i"] for r in rows] == [0, 1, 2, 3, 4]
+    expected = [toy_run(j.params, tmp_path, **j.kwargs)["final_gap_m"] for j in jobs]
+    assert [r["final_gap_m"] for r in rows] == expected
+    assert rows[0]["stats.n"] == 5 and rows[0]["status"] == "ok" and rows[0]["error"] is None
+    sweep = json.loads((tmp_path / "s" / "sweep.json").read_text())
+    assert [j["job_id"] for j in sweep["jobs"]] == [j.job_id for j in jobs]
+    assert sweep["run_fn"].endswith("sweep_toy:toy_run")
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_crashing_run_is_recorded_with_its_traceback_and_the_others_finish(tmp_path, workers):
+    jobs = toy_jobs(4, fail_on=1)
+    res = run_sweep(jobs, toy_run, tmp_path / "s", workers=workers, progress=False)
+    assert (res.n_ok, res.n_error) == (3, 1)
+    rows = _table(tmp_path / "s")
+    assert [r["status"] for r in rows] == ["ok", "error", "ok", "ok"]
+    assert rows[1]["error"] == "RuntimeError: toy run 1 failed on purpose" and rows[1]["final_gap_m"] is None
+    folder = tmp_path / "s" / "runs" / jobs[1].job_id
+    record = json.loads((folder / "result.json").read_text())
+    assert record["error"] == {"type": "RuntimeError", "message": "toy run 1 failed on purpose"}
+    tb = (folder / "error.txt").read_text()
+    assert "Traceback" in tb and "toy_run" in tb and "failed on purpose" in tb
+
+
+def _not_a_dict(params, out):
+    return [1, 2]
+
+
+def test_a_run_returning_no_dict_is_an_error(tmp_path):
+    res = run_sweep([Job({"i": 0})], _not_a_dict, tmp_path / "s", progress=False)
+    assert res.records[0]["status"] == "error" and res.records[0]["error"]["type"] == "TypeError"
+
+
+def test_resume_skips_finished_runs_and_reruns_errors(tmp_path):
+    calls = tmp_path / "calls.log"
+    out = tmp_path / "s"
+    run_sweep(toy_jobs(3, fail_on=2, calls=str(calls)), toy_run, out, progress=False)
+    assert _calls(calls) == [0, 1, 2]
+    res = run_sweep(toy_jobs(5, fail_on=2, calls=str(calls)), toy_run, out, progress=False)
+    assert _calls(calls) == [0, 1, 2, 2, 3, 4]          # 0 and 1 were done; 2 failed, so it runs again
+    assert (res.ran, res.skipped) == (3, 2) and len(_table(out)) == 5
+    res = run_sweep(toy_jobs(5, fail_on=2, calls=str(calls)), toy_run, out, progress=False, retry_errors=False)
+    assert (res.ran, res.skipped) == (0, 5) and len(_calls(calls)) == 6
+    # other keyword arguments are other jobs: nothing is taken from the earlier runs
+    res = run_sweep(toy_jobs(2, seed=9, calls=str(calls)), toy_run, out, progress=False)
+    assert (res.ran, res.skipped) == (2, 0)
+
+
+def test_sigterm_mid_sweep_leaves_complete_runs_and_a_table_and_the_rerun_completes_it(tmp_path):
+    out = tmp_path / "s"
+    proc = _script(out, 8, 2, "local", 0.5)
+    runs = out / "runs"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len([p for p in runs.glob("*") if not p.name.startswith(".")]) < 2:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    entries = list(runs.iterdir())
+    assert all(not p.name.startswith(".") for p in entries), entries     # no temporary folder left
+    done = {p.name for p in entries}
+    assert 2 <= len(done) < 8
+    assert all((p / "result.json").is_file() for p in entries)
+    assert {r["job_id"] for r in _table(out)} == done                    # the table of the runs finished
+    ran_before = _calls(tmp_path / "calls.log")
+    jobs = toy_jobs(8, delay_s=0.5, fail_on=None, calls=str(tmp_path / "calls.log"))   # the script's jobs
+    res = run_sweep(jobs, toy_run, out, workers=1, progress=False)
+    assert res.skipped == len(done) and res.ran == 8 - len(done)
+    finished_first = [int(j.params["i"]) for j in jobs if j.job_id in done]
+    calls = _calls(tmp_path / "calls.log")
+    assert all(calls.count(i) == 1 for i in finished_first), (ran_before, calls)
+    rows = _table(out)
+    assert [r["job_id"] for r in rows] == [j.job_id for j in jobs] and {r["status"] for r in rows} == {"ok"}
+
+
+def test_parquet_and_csv_hold_the_same_table(tmp_path):
+    run_sweep(toy_jobs(4, fail_on=3), toy_run, tmp_path / "s", progress=False)
+    parquet = _table(tmp_path / "s")
+    csv = pcsv.read_csv(tmp_path / "s" / "results.csv").to_pylist()
+    assert list(csv[0]) == list(parquet[0]) and len(csv) == len(parquet) == 4
+    for a, b in zip(parquet, csv):
+        for k in a:
+            assert a[k] == b[k] or (a[k] is None and b[k] in (None, "")), (k, a[k], b[k])
+
+
+def test_local_and_ray_backends_give_the_same_table_run_for_run(tmp_path):
+    """A local Ray cluster (started by the script, about 5 s) and the process pool agree row for row."""
+    jobs = toy_jobs(4, delay_s=0.0, fail_on=2, calls=str(tmp_path / "calls.log"))   # the script's jobs
+    local = run_sweep(jobs, toy_run, tmp_path / "local", workers=2, progress=False)
+    proc = _script(tmp_path / "ray", 4, 2, "ray", 0.0, "2")
+    _, err = proc.communicate(timeout=110)
+    assert proc.returncode == 0, err
+    assert local.n_ok == 3 and _table(tmp_path / "ray") == _table(tmp_path / "local")
+    for job in local.jobs:
+        a, b = (json.loads((tmp_path / s / "runs" / job.job_id / "result.json").read_text()) for s in ("local", "ray"))
+        assert {k: v for k, v in a.items() if k != "wall_s"} == {k: v for k, v in b.items() if k != "wall_s"}
+
+
+# ------------------------------------------------------------------------------------------------ refusals
+def test_bad_arguments_are_refused_before_any_work(tmp_path):
+    jobs = toy_jobs(2)
+    for kwargs in ({"backend": "dask"}, {"workers": 0}, {"workers": 1.5}, {"ray_address": "auto"}):
+        with pytest.raises(ValueError):
+            run_sweep(jobs, toy_run, tmp_path / "s", progress=False, **kwargs)
+    with pytest.raises(ValueError, match="the same parameters"):
+        run_sweep(jobs + jobs[:1], toy_run, tmp_path / "s", progress=False)
+    assert not (tmp_path / "s").exists()
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("x\n")
+    with pytest.raises(OutputError):
+        run_sweep(jobs, toy_run, tmp_path / "other", progress=False)
+    assert os.listdir(tmp_path / "other") == ["notes.txt"]
