@@ -34,6 +34,7 @@ from typing import Optional
 
 import numpy as np
 
+from controllers.aeb import PedestrianEstimate
 from controllers.longitudinal import RangeMeasurement
 from twin.loop import STOPPED_SPEED_MPS, Rates, Task, run_loop
 from twin.scenarios.ncap.errors import ScenarioError
@@ -222,73 +223,6 @@ def twin_config(plan: Plan):
 
 
 # ============================================================================================ AEB
-def _aeb_api():
-    """``(AebConfig, PedestrianEstimate, PathConflictPredictor)`` from :mod:`controllers.aeb` (the shared AEB
-    decision layer); the local stand-in below while that module does not exist yet."""
-    try:
-        from controllers.aeb import AebConfig, PathConflictPredictor, PedestrianEstimate
-        return AebConfig, PedestrianEstimate, PathConflictPredictor
-    except ImportError:
-        return _AebConfig, _PedestrianEstimate, _PathConflictPredictor
-
-
-@dataclass(frozen=True)
-class _AebConfig:
-    """Stand-in of ``controllers.aeb.AebConfig`` (removed once that module lands)."""
-
-    car_half_width_m: float
-    margin_m: float = 0.3
-    horizon_s: float = 4.0
-    n_sigma: float = 2.0
-
-
-@dataclass(frozen=True)
-class _PedestrianEstimate:
-    """Stand-in of ``controllers.aeb.PedestrianEstimate``: car frame (x forward from the sensor mount, y left)."""
-
-    x_m: float
-    y_m: float
-    vx_mps: float
-    vy_mps: float
-    var_pos_m2: float = 0.0
-    var_vel_m2s2: float = 0.0
-
-
-@dataclass(frozen=True)
-class _Conflict:
-    distance_m: float
-    time_s: float
-
-
-class _PathConflictPredictor:
-    """Stand-in of ``controllers.aeb.PathConflictPredictor``: straight path, constant-velocity pedestrians."""
-
-    def __init__(self, config) -> None:
-        self.config = config
-
-    def nearest(self, peds, speed_mps: float, yaw_rate_rad_s: float = 0.0):
-        cfg, best = self.config, None
-        for p in peds:
-            hw = cfg.car_half_width_m + cfg.margin_m + cfg.n_sigma * math.sqrt(max(0.0, p.var_pos_m2))
-            if abs(p.y_m) <= hw:
-                t_in, t_out = 0.0, (math.inf if p.vy_mps == 0 else (hw + math.copysign(p.y_m, p.vy_mps)) / abs(p.vy_mps))
-            elif p.vy_mps * p.y_m < 0.0:
-                t_in = (abs(p.y_m) - hw) / abs(p.vy_mps)
-                t_out = (abs(p.y_m) + hw) / abs(p.vy_mps)
-            else:
-                continue
-            closing = speed_mps - p.vx_mps
-            if closing <= 0.0 or p.x_m <= 0.0:
-                continue
-            t_arr = p.x_m / closing
-            if t_in > cfg.horizon_s or not (t_in <= t_arr <= t_out):
-                continue
-            c = _Conflict(p.x_m + p.vx_mps * t_in, t_arr)
-            if best is None or c.distance_m < best.distance_m:
-                best = c
-        return best
-
-
 class NoisyPedestrian:
     """The ``noisy`` perception: the pedestrian's position plus Gaussian noise (std of
     :class:`~twin.sensors.range.NoisyRangeParams` at the range), frames lost, delivered late, at the camera
@@ -364,8 +298,11 @@ class NcapTask(Task):
                                     veh.aero.drag_coeff_n_s2_m2, veh.tire.rolling_resistance,
                                     veh.powertrain.max_wheel_torque_nm)
         self.node = BrakeTestController(cfg, twin.wheel_radius_m, ff)
-        AebConfig, self.Estimate, Predictor = _aeb_api()
-        self.predictor = Predictor(AebConfig(car_half_width_m=0.5 * sc.ego.width_m))
+        from controllers.aeb import AebConfig, PathConflictPredictor
+        mount = twin.mount_pos()
+        self.predictor = PathConflictPredictor(AebConfig(
+            car_half_width_m=0.5 * sc.ego.width_m, front_from_mount_m=self.mount_to_bumper_m,
+            centre_y_from_mount_m=float(twin.chassis_pos()[1]) - float(mount[1])))
         self.noisy = NoisyPedestrian(seed) if perception == "noisy" else None
         self.x0_m = float(twin.chassis_pos()[0])
         self.variables = dict(sc.variables)
@@ -519,7 +456,7 @@ class NcapTask(Task):
             mount = self.twin.mount_pos()
             yaw = state.yaw_rad
             c, s = math.cos(yaw), math.sin(yaw)
-            dx, dy = px - float(mount[0]), py - state.chassis_y_m
+            dx, dy = px - float(mount[0]), py - float(mount[1])
             rel = (c * dx + s * dy, -s * dx + c * dy, c * vx + s * vy, -s * vx + c * vy)
             var = 0.0
             if self.noisy is not None:
@@ -529,7 +466,7 @@ class NcapTask(Task):
             travelled = state.chassis_x_m - self.x0_m
             conflict = None
             if rel is not None:
-                est = self.Estimate(x_m=rel[0], y_m=rel[1], vx_mps=rel[2], vy_mps=rel[3], var_pos_m2=var)
+                est = PedestrianEstimate(x_m=rel[0], y_m=rel[1], vx_mps=rel[2], vy_mps=rel[3], var_pos_m2=var)
                 conflict = self.predictor.nearest([est], max(0.0, self.speed_mps), self.twin.yaw_rate_rad_s)
             if conflict is not None:
                 self.last_conflict = (time_s, conflict.distance_m, travelled)
