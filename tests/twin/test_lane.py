@@ -175,8 +175,7 @@ def test_brake_without_lane_keeping_on_a_curve_is_refused():
 
     with pytest.raises(ValueError, match="lateral='keep'"):
         BrakeScenario(road="curved")
-    with pytest.raises(ValueError, match="camera lane keeping"):
-        BrakeScenario(lateral="keep", perception="camera")
+    BrakeScenario(lateral="keep", perception="camera", road="curved")  # accepted since issue 14 (AEB on the arc)
 
 
 @pytest.mark.slow

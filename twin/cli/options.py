@@ -608,9 +608,6 @@ def brake_scenario(o: Mapping[str, object]):
         refuse("--no-tracker, --no-video and --latency apply to --perception camera only")
     if o["road"] == "curved" and o["lateral"] != "keep":
         refuse("--road curved needs --lateral keep: nothing else steers the car")
-    if o["lateral"] == "keep" and o["perception"] == "camera":
-        refuse("--lateral keep works with --perception truth or noisy (the camera's pedestrian gate assumes a "
-               "straight road); camera lane keeping is `twin lane --perception camera`")
     from twin.scenarios.braking import BrakeScenario, scene_for
     with config_errors(BRAKE_FIELDS):
         cfg = BrakeScenario(

@@ -11,8 +11,13 @@ Distances (all along the road, +x):
 :func:`run_brake` in order: the scene (:func:`scene_for`) → the pedestrian (:func:`place_pedestrian`, shared
 with the bridge + ECU closed loop) → the controller and driver (:func:`brake_test_controller`:
 :class:`~controllers.dbw.controller_node.BrakeTestController`, as in the closed loop and vehicle mode) → the
-range source (:func:`range_source`: truth, noisy or the camera loop) → the hooks (:class:`BrakeTask`) →
-:func:`twin.loop.run_loop` → :class:`BrakeRun`.
+range source (:func:`range_source`: truth, noisy or the camera loop) → the lane keeper (:class:`LaneKeeper`)
+→ the hooks (:class:`BrakeTask`) → :func:`twin.loop.run_loop` → :class:`BrakeRun`.
+
+With ``perception="camera"`` and ``lateral="keep"`` one camera frame feeds both pipelines: the lane camera
+(:meth:`~twin.scenarios.camera_loop.CameraLoop.lane_camera`) detects the lane on the frame the pedestrian
+pipeline got, the lane keeper steers on its estimates, and the lane's curvature bends the AEB predictor's
+course (:mod:`controllers.aeb`), so a pedestrian on the arc is found on the arc.
 """
 from __future__ import annotations
 
@@ -98,9 +103,6 @@ class BrakeScenario(BaseModel):
             raise ValueError("road='curved' needs lateral='keep' (--lateral keep): nothing else steers the car")
         if not 20.0 <= abs(self.radius_m) <= 5000.0:  # checked on a straight road too: one rule, one message
             raise ValueError(f"radius_m={self.radius_m}: allowed 20 ≤ |radius| ≤ 5000 m (sign: left > 0, right < 0)")
-        if self.lateral == "keep" and self.perception == "camera":
-            raise ValueError("lateral='keep' works with perception 'truth' or 'noisy' (the camera's pedestrian "
-                             "gate assumes a straight road); camera lane keeping is `twin lane --perception camera`")
         if self.stop_distance_m >= self.pedestrian_distance_m:
             raise ValueError(f"stop_distance_m={self.stop_distance_m} must be less than "
                              f"pedestrian_distance_m={self.pedestrian_distance_m}")
@@ -246,11 +248,20 @@ def range_source(cfg: BrakeScenario, twin: Twin, pedestrian: PlacedPedestrian, m
 
 # ------------------------------------------------------------------------------------------ the run's hooks
 class LaneKeeper:
-    """The optional lane keeper of a braking run (``lateral="keep"``): lane pose from the road, steering from
-    :class:`~controllers.lateral.LateralController`; below :data:`LATERAL_HOLD_SPEED_MPS` it holds its angle."""
+    """The optional lane keeper of a braking run (``lateral="keep"``): steering from
+    :class:`~controllers.lateral.LateralController`; below :data:`LATERAL_HOLD_SPEED_MPS` it holds its angle.
 
-    def __init__(self, twin: Twin, control_period_s: float) -> None:
+    The lane pose comes from the road (exact), or with ``lane_camera`` (a
+    :class:`~twin.sensors.lane_camera.LaneCamera`) from its latest valid estimate, delivered after the
+    camera's latency; ``on_estimate(estimate)`` is then called with each new valid one. :meth:`sense` keeps
+    the true pose either way (the trace's ``lane_offset_m``).
+    """
+
+    def __init__(self, twin: Twin, control_period_s: float, lane_camera=None, on_estimate=None) -> None:
         self.twin = twin
+        self.lane_camera, self.on_estimate = lane_camera, on_estimate
+        self.measurement: Optional[LateralMeasurement] = None
+        self._last_est = None
         self.road = twin.config.scene.road
         self.curved = self.road.kind == "curved"
         self.ctl = LateralController(LateralConfig(vehicle=twin.bicycle_params(), control_period_s=control_period_s))
@@ -269,10 +280,20 @@ class LaneKeeper:
     def steer(self, time_s: float, state: VehicleState) -> float:
         """This control tick's steering-wheel angle, rad."""
         speed = state.speed_mps
-        if speed >= LATERAL_HOLD_SPEED_MPS:
-            meas = LateralMeasurement(self.offset_m, wrap_angle(state.yaw_rad - self.lane_yaw_rad),
-                                      self.curvature_1pm, time_s)
-            self.steering_wheel_angle_rad = self.ctl.update(meas, speed, self.twin.yaw_rate_rad_s,
+        if self.lane_camera is not None:
+            est = self.lane_camera.poll(time_s, speed, self.twin.yaw_rate_rad_s)
+            if est is not None and est is not self._last_est:
+                self._last_est = est
+                if est.valid:
+                    self.measurement = LateralMeasurement(est.offset_m, est.heading_rad, est.curvature_1pm,
+                                                          est.stamp_s)
+                    if self.on_estimate is not None:
+                        self.on_estimate(est)
+        else:
+            self.measurement = LateralMeasurement(self.offset_m, wrap_angle(state.yaw_rad - self.lane_yaw_rad),
+                                                  self.curvature_1pm, time_s)
+        if speed >= LATERAL_HOLD_SPEED_MPS and self.measurement is not None:
+            self.steering_wheel_angle_rad = self.ctl.update(self.measurement, speed, self.twin.yaw_rate_rad_s,
                                                             time_s=time_s).steering_wheel_angle_rad
         return self.steering_wheel_angle_rad
 
@@ -400,6 +421,20 @@ class BrakeTask(Task):
                         twin.total_mass_kg, twin.effective_mass_kg, self.camera, stages)
 
 
+def lane_keeper_for(cfg: BrakeScenario, twin: Twin, camera=None) -> Optional[LaneKeeper]:
+    """The run's lane keeper (``lateral="keep"``; None otherwise): on the camera's frames when the run has a
+    :class:`~twin.scenarios.camera_loop.CameraLoop`, which then gets each lane estimate's curvature."""
+    if cfg.lateral != "keep":
+        return None
+    if camera is None:
+        return LaneKeeper(twin, cfg.control_period_s)
+
+    def on_estimate(est) -> None:
+        camera.lane_curvature_1pm = float(est.curvature_1pm)
+
+    return LaneKeeper(twin, cfg.control_period_s, lane_camera=camera.lane_camera(cfg.seed), on_estimate=on_estimate)
+
+
 def brake_rates(cfg: BrakeScenario) -> Rates:
     """The run loop's rates of a braking run (physics step, trace period, control period)."""
     return Rates(cfg.timestep_s, cfg.trace_period_s, cfg.control_period_s)
@@ -423,8 +458,10 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
     twin.reset(speed_mps=cfg.speed_mps)
     pedestrian = place_pedestrian(twin, cfg)
     controller = brake_test_controller(twin, cfg)
-    lane_keeper = LaneKeeper(twin, cfg.control_period_s) if cfg.lateral == "keep" else None
     sensor, camera = range_source(cfg, twin, pedestrian, models, video_path, ground_truth)
+    lane_keeper = lane_keeper_for(cfg, twin, camera)
     task = BrakeTask(twin, cfg, pedestrian, controller, sensor, lane_keeper, on_command, camera)
+    if camera is not None and task.curved:
+        camera.true_gap_fn = lambda: task.gap_m  # the true gap along the arc, for the perception figures
     loop = run_loop(twin, rates, task, cfg.max_time_s)
     return task.result(loop, time.perf_counter() - wall0)

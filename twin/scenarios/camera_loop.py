@@ -3,7 +3,9 @@
 :class:`CameraLoop` owns the roof camera's renderer, the perception pipeline and the
 :class:`~twin.sensors.camera_range.CameraRange` the controller polls; per frame it records the ground
 truth (the pedestrian's visible box from a segmentation render, the true gap at the frame's time) and
-optionally writes an annotated ``video.mp4``. Sensor noise (Gaussian, ``NOISE_DN``) is drawn from the
+optionally writes an annotated ``video.mp4``. With lane keeping on the camera (:meth:`CameraLoop.lane_camera`)
+the lane detector gets the very frame the pedestrian pipeline got: one render per frame feeds both, and
+the lane's curvature (:attr:`CameraLoop.lane_curvature_1pm`) shapes the AEB predictor's course. Sensor noise (Gaussian, ``NOISE_DN``) is drawn from the
 run's seed, and so are the pedestrian's looks (:func:`camera_pedestrian`), so a seed fixes the run.
 
 This module knows nothing of the braking scenario: :mod:`twin.scenarios.braking` imports it (one way).
@@ -77,6 +79,11 @@ class CameraLoop:
         self._noise = np.random.default_rng([seed, 0x0015E])
         self.lane_curvature_1pm: float | None = None
         """The latest delivered lane curvature (1/m) when a lane camera shares the frames, else None."""
+        self.true_gap_fn = None
+        """Callable giving the true gap now (m; e.g. along a curved road); default: the x difference."""
+        self.renders = 0
+        """Frames rendered (one per camera frame, shared with the lane camera)."""
+        self._shared: tuple[float, np.ndarray] | None = None
         self.rows: list[dict] = []
         self.render_ms: list[float] = []
         self._writer = None
@@ -95,14 +102,32 @@ class CameraLoop:
         t0 = time.perf_counter()
         rgb = self.cam.render_rgb()
         self.render_ms.append(1e3 * (time.perf_counter() - t0))
-        return add_sensor_noise(rgb, self._noise, NOISE_DN)
+        self.renders += 1
+        frame = add_sensor_noise(rgb, self._noise, NOISE_DN)
+        self._shared = (float(self.twin.time_s), frame)
+        return frame
+
+    def shared_frame(self) -> np.ndarray:
+        """The frame rendered at this simulation instant (noise included), rendering one if there is none."""
+        if self._shared is not None and self._shared[0] == float(self.twin.time_s):
+            return self._shared[1]
+        return self._render()
+
+    def lane_camera(self, seed: int):
+        """A :class:`~twin.sensors.lane_camera.LaneCamera` on this loop's renderer and frames (same rate and
+        fixed latency as the pedestrian camera, so its frames are the pedestrian pipeline's frames)."""
+        from twin.sensors.lane_camera import LaneCamera
+        p = self.sensor.params
+        return LaneCamera(self.twin, rate_hz=p.rate_hz, latency_s=p.fixed_latency_s, seed=seed, camera=self.cam,
+                          frame_source=self.shared_frame)
 
     def _pose(self) -> EgoPose:
         s = self.twin.state()
         return EgoPose(s.chassis_x_m, s.chassis_y_m, s.yaw_rad, s.speed_mps)
 
     def _on_frame(self, rec: FrameRecord) -> None:
-        true_gap = self.ped_x_m - self.twin.state().mount_x_m
+        true_gap = (float(self.true_gap_fn()) if self.true_gap_fn is not None
+                    else self.ped_x_m - self.twin.state().mount_x_m)
         gt_box, best_iou = None, 0.0
         if self.ground_truth:
             labels = pedestrian_labels(self.cam, self.twin.pedestrians, rec.stamp_s, full_silhouettes=False)

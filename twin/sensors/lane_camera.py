@@ -82,12 +82,18 @@ class LaneCamera:
     use_pitch : bool
         Give the detector the chassis pitch from the twin (an IMU on the car); off by default: the
         flat-road geometry as calibrated at rest.
+    camera : Camera or None
+        Share this renderer of the roof camera instead of opening one (it is not closed by :meth:`close`).
+    frame_source : callable or None
+        ``frame_source()`` returns the current frame, sensor noise included, in place of a render of this
+        camera's own (one render per frame for the lane and pedestrian pipelines); ``noise_dn`` is then unused.
     """
 
     def __init__(self, twin, road: RoadSpec | None = None, rig: CameraRig | None = None, rate_hz: float = 15.0,
                  latency_s: float = 0.1, seed: int = 0, noise_dn: float = 2.0,
                  detector_config: LaneDetectorConfig = LaneDetectorConfig(),
-                 filter_config: LaneFilterConfig = LaneFilterConfig(), use_pitch: bool = False) -> None:
+                 filter_config: LaneFilterConfig = LaneFilterConfig(), use_pitch: bool = False,
+                 camera: Camera | None = None, frame_source=None) -> None:
         for name, v, lo, hi in (("rate_hz", rate_hz, 1.0, 60.0), ("latency_s", latency_s, 0.0, 1.0),
                                 ("noise_dn", noise_dn, 0.0, 50.0)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
@@ -100,8 +106,10 @@ class LaneCamera:
         self.rig = scene_rig
         self.rate_hz, self.latency_s, self.noise_dn = float(rate_hz), float(latency_s), float(noise_dn)
         self.use_pitch = bool(use_pitch)
-        self.cam = Camera(twin.model, twin.data, scene_rig.width_px, scene_rig.height_px,
-                          twin.pedestrians.geom_owner)
+        self._own_cam = camera is None
+        self.cam = camera if camera is not None else Camera(twin.model, twin.data, scene_rig.width_px,
+                                                            scene_rig.height_px, twin.pedestrians.geom_owner)
+        self.frame_source = frame_source
         self.camera_model = self.cam.model_in_car()
         self.detector = LaneDetector(self.camera_model, detector_config, ignore_mask=self.cam.self_mask())
         self.filter = LaneKalman(filter_config)
@@ -132,7 +140,10 @@ class LaneCamera:
         self._sum_v = self._sum_r = 0.0
         self._n_motion = 0
         t0 = time.perf_counter()
-        rgb = add_sensor_noise(self.cam.render_rgb(), self._rng, self.noise_dn)
+        if self.frame_source is not None:
+            rgb = self.frame_source()
+        else:
+            rgb = add_sensor_noise(self.cam.render_rgb(), self._rng, self.noise_dn)
         t1 = time.perf_counter()
         self.filter.predict(t_s, v, r)
         prior = self.filter.estimate()
@@ -206,8 +217,9 @@ class LaneCamera:
         }
 
     def close(self) -> None:
-        """Free the renderer."""
-        self.cam.close()
+        """Free the renderer (unless it was shared)."""
+        if self._own_cam:
+            self.cam.close()
 
 
 def draw_lanes(rgb: np.ndarray | None, detector: LaneDetector, obs: LaneObservation | None,
