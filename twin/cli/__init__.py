@@ -72,13 +72,13 @@ def main() -> None:
 
 
 def _register() -> None:
-    from twin.cli import bench, brake, hil, lanes, lateral, perception, scenes
+    from twin.cli import bench, brake, hil, lanes, lateral, perception, scenario, scenes
 
     main.add_command(brake.brake)
     for cmd in (scenes.render, scenes.dataset, perception.train_detector, perception.train_box3d,
                 perception.eval_perception, perception.eval_realism, perception.eval_real_photos,
                 lateral.lane, lateral.lateral_analysis, lanes.eval_lanes, hil.hil, hil.ecu, hil.can_decode,
-                bench.bench):
+                bench.bench, scenario.scenario):
         main.add_command(cmd)
 
 

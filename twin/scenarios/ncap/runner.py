@@ -537,7 +537,7 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     seed : int
         Seed of the noisy perception.
     out : Path, optional
-        Output folder: ``metrics.json``, ``trace.csv``, ``summary.png``, written atomically.
+        Output folder: ``metrics.json``, ``verdict.json``, ``trace.csv``, ``summary.png``, written atomically.
 
     Returns
     -------
@@ -604,11 +604,21 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     return metrics
 
 
+def verdict_of(metrics: dict) -> dict:
+    """``twin.scenarios.ncap.verdicts.verdict(metrics)`` where that module exists, else the basic fields."""
+    try:
+        from twin.scenarios.ncap.verdicts import verdict
+    except ImportError:
+        return {k: metrics[k] for k in ("scenario_id", "collision", "impact_speed_kph", "speed_reduction_kph")}
+    return verdict(metrics)
+
+
 def write_outputs(out: Path, metrics: dict, trace: np.ndarray) -> None:
-    """``metrics.json``, ``trace.csv`` and ``summary.png`` into ``out``, atomically."""
+    """``metrics.json``, ``verdict.json``, ``trace.csv`` and ``summary.png`` into ``out``, atomically."""
     from twin.artifacts import atomic_output_dir, write_csv, write_json
     with atomic_output_dir(out) as tmp:
         write_json(tmp / "metrics.json", metrics)
+        write_json(tmp / "verdict.json", verdict_of(metrics))
         write_csv(tmp / "trace.csv", TRACE_COLUMNS, trace)
         write_summary_plot(tmp / "summary.png", metrics, trace)
 

@@ -1,0 +1,126 @@
+"""``twin scenario run|list``: Euro NCAP pedestrian scenarios from OpenSCENARIO files (``assets/ncap/``)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from twin.cli.options import Bounded, InputPath, OneOf, Text, out_dir_option, refuse, seed_option
+
+PERCEPTIONS = ("truth", "noisy", "camera")
+
+
+class ParamAssignment(Text):
+    """``NAME=VALUE``: one scenario parameter (name and value checked against the file before any work)."""
+
+    name = "assignment"
+
+    def get_metavar(self, param, ctx=None) -> str:  # noqa: D102
+        return "NAME=VALUE"
+
+    def convert(self, value, param, ctx):  # noqa: D102
+        if isinstance(value, tuple):
+            return value
+        text = super().convert(value, param, ctx)
+        name, sep, val = text.partition("=")
+        if not sep or not name.strip() or not val.strip():
+            self.fail(f"{text!r}: must be NAME=VALUE", param, ctx)
+        return name.strip(), val.strip()
+
+
+@click.group("scenario")
+def scenario() -> None:
+    """Euro NCAP pedestrian scenarios (ASAM OpenSCENARIO XML 1.3) on the twin."""
+
+
+def _concrete(file: Path, assignments) -> tuple[Path, dict]:
+    """(base scenario, parameters) of FILE with the --param values; a one-line refusal for anything wrong."""
+    from twin.scenarios.ncap.errors import ScenarioError
+    from twin.scenarios.ncap.variations import is_variation, read_variation
+    from twin.scenarios.ncap.xosc import load_scenario
+    params = {}
+    for name, val in assignments:
+        if name in params:
+            refuse(f"--param {name}: given twice")
+        params[name] = val
+    try:
+        base = file
+        combo: dict = {}
+        if is_variation(file):
+            var = read_variation(file)
+            if len(var.combinations) != 1:
+                refuse(f"FILE {file}: a variation with {len(var.combinations)} combinations; `twin scenario run` "
+                       f"takes a concrete scenario or a variation with exactly one (list them: twin scenario list)")
+            base, combo = var.scenario_file, dict(var.combinations[0])
+        merged = {**combo, **params}
+        try:
+            load_scenario(base, merged)
+        except ScenarioError as err:
+            if params:
+                refuse(f"--param: {err}")
+            raise
+    except ScenarioError as err:
+        refuse(f"FILE {file}: {err}")
+    return base, merged
+
+
+@scenario.command("run")
+@click.option("--param", "params", type=ParamAssignment("NAME=VALUE"), multiple=True,
+              help="Set a scenario parameter (repeatable), e.g. --param Ego_speed_kph=40.")
+@click.option("--perception", type=OneOf(PERCEPTIONS, "a perception"), default="truth", show_default=True,
+              help="What the AEB sees: truth, noisy (noisy, delayed, dropping); camera is not available yet.")
+@click.option("--no-aeb", is_flag=True, help="No AEB: the driver holds the speed throughout.")
+@seed_option()
+@out_dir_option("Output folder (replaced atomically when the run completes).", required=True)
+@click.argument("file", type=InputPath(suffixes=(".xosc",)))
+def run(file: Path, params, perception: str, no_aeb: bool, seed: int, out: Path) -> None:
+    """Run one concrete scenario FILE.xosc (or a variation with one combination); writes metrics.json,
+    verdict.json, trace.csv and summary.png to --out."""
+    if perception == "camera":
+        refuse("--perception camera is not available for NCAP scenarios yet; use truth or noisy")
+    base, merged = _concrete(file, params)
+    from twin.scenarios.ncap.runner import run_concrete
+    metrics = run_concrete(base, merged, perception=perception, aeb=not no_aeb, seed=seed, out=out)
+    loc = metrics["actual_impact_location_pct"]
+    click.echo(f"{metrics['scenario_id']} {metrics['ego_speed_kph']:g} km/h, impact location "
+               f"{metrics['impact_location_pct']:g} %, {metrics['lighting']}: collision {metrics['collision']}, "
+               f"impact speed {metrics['impact_speed_kph']:.1f} km/h"
+               + (f" at {loc:.1f} %" if loc is not None else "")
+               + f", speed reduction {metrics['speed_reduction_kph']:.1f} km/h; outputs in {out}/")
+
+
+@scenario.command("list")
+@click.argument("folder", type=InputPath(folder=True))
+def list_(folder: Path) -> None:
+    """The scenarios and variations under FOLDER, with their parameters (name, type, default, constraints)
+    and, for a variation, its number of combinations."""
+    from twin.scenarios.ncap.errors import ScenarioError
+    from twin.scenarios.ncap.variations import is_variation, read_variation
+    from twin.scenarios.ncap.xosc import declarations
+    found = 0
+    for f in sorted(Path(folder).rglob("*.xosc")):
+        try:
+            if is_variation(f):
+                v = read_variation(f)
+                click.echo(f"{f}: variation of {v.scenario_file.name}, {len(v.combinations)} combinations; "
+                           f"varies {', '.join(v.parameters)}")
+                found += 1
+                continue
+            from twin.scenarios.ncap.xosc import parse_root
+            if parse_root(f).find("Storyboard") is None:
+                continue     # a catalog
+            decls = declarations(f)
+        except ScenarioError as err:
+            click.echo(f"{f}: unreadable: {err}")
+            continue
+        found += 1
+        click.echo(f"{f}: scenario, {len(decls)} parameters")
+        for d in decls:
+            cons = d.describe_constraints()
+            click.echo(f"  {d.name} ({d.type}) = {d.default}" + (f"  [{cons}]" if cons else ""))
+    if not found:
+        click.echo(f"no scenarios in {folder}")
+
+
+list_.name = "list"
+__all__ = ["scenario", "ParamAssignment"]
