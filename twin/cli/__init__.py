@@ -11,7 +11,8 @@ option sets and cross-option helpers), never another command module:
 ``twin.cli.lateral``      ``twin lane``, ``twin lateral-analysis``
 ``twin.cli.lanes``        ``twin eval-lanes``
 ``twin.cli.hil``          ``twin hil``, ``twin ecu``, ``twin can-decode``
-``twin.cli.bench``        ``twin bench physics|render|skin|perception|loop|can``
+``twin.cli.sweep``        ``twin scenario sweep`` (attached to ``twin scenario`` here)
+``twin.cli.bench``        ``twin bench physics|render|skin|perception|loop|can|sweep``
 ========================  ===========================================================
 
 Every refusal (a bad value, a bad combination, an unusable output location) is a
@@ -72,7 +73,7 @@ def main() -> None:
 
 
 def _register() -> None:
-    from twin.cli import bench, brake, hil, lanes, lateral, perception, scenario, scenes
+    from twin.cli import bench, brake, hil, lanes, lateral, perception, scenario, scenes, sweep
 
     main.add_command(brake.brake)
     for cmd in (scenes.render, scenes.dataset, perception.train_detector, perception.train_box3d,
@@ -80,6 +81,7 @@ def _register() -> None:
                 lateral.lane, lateral.lateral_analysis, lanes.eval_lanes, hil.hil, hil.ecu, hil.can_decode,
                 bench.bench, scenario.scenario):
         main.add_command(cmd)
+    scenario.scenario.add_command(sweep.sweep)
 
 
 _register()

@@ -129,3 +129,23 @@ def can(out: Path, duration: float, can_interface: str, can_channel: str, bitrat
     click.echo(f"mean period {result['mean_period_ms']:.3f} ms (target {CAN_TARGET_MS} ms), p99 |deviation| "
                f"{result['p99_deviation_ms']:.3f} ms (target ≤ {result['targets']['p99_deviation_ms']} ms; "
                f"baseline {result['baseline']['p99_deviation_ms']:.3f} ms); written {out}")
+
+
+@bench.command("sweep")
+@out_file_option()
+@click.option("--runs", type=Bounded(2, 256, integer=True), default=8, show_default=True,
+              help="Jobs of the sweep (test speeds from 5 to 12 m/s).")
+@click.option("--repeats", type=Bounded(1, 1000, integer=True), default=20, show_default=True,
+              help="Braking runs per job (noisy perception, one seed each).")
+@click.option("--no-ray", is_flag=True, help="Skip the Ray legs.")
+def sweep(out: Path, runs: int, repeats: int, no_ray: bool) -> None:
+    """A physics-only sweep with 1 and 2 local workers and on Ray: speed-up, runs per minute, Ray's overhead."""
+    from twin.bench.sweep import bench_sweep
+    result = bench_sweep(runs=runs, repeats=repeats, ray=not no_ray)
+    _write(out, result)
+    ray_text = "" if no_ray else (f", Ray {result['ray_overhead_ratio']:.2f}× the local pool's time "
+                                  f"(+{result['ray_startup_s']:.1f} s cluster start)")
+    click.echo(f"speed-up {result['speedup_2_workers']:.2f} with 2 workers (target ≥ "
+               f"{result['targets']['speedup_2_workers']}), {result['runs_per_min_1_worker']:.1f} → "
+               f"{result['runs_per_min_2_workers']:.1f} runs/min{ray_text}; identical tables: "
+               f"{result['identical_tables']}; written {out}")

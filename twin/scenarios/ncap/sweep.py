@@ -381,6 +381,39 @@ def _run_ray(run_fn, jobs, todo, runs_dir, workers, ray_address=None) -> Iterato
             ray.shutdown()
 
 
+# ================================================================================================ NCAP runs
+TIMING_KEYS = ("wall_time_s",)
+"""Metrics of a run that are wall-clock timings: kept in its folder, left out of the table (which then
+depends only on the jobs)."""
+
+
+def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "truth", aeb: bool = True,
+             seed: int = 0) -> dict:
+    """One concrete Euro NCAP run of a sweep: ``run_concrete`` and its verdict, as one flat dictionary.
+
+    Parameters
+    ----------
+    params : dict
+        One combination of the variation's parameters.
+    out : Path
+        The run's folder (``metrics.json``, ``verdict.json``, ``trace.csv``, ``summary.png``).
+    scenario_file : str
+        The base scenario.
+    perception, aeb, seed
+        As :func:`twin.scenarios.ncap.runner.run_concrete`.
+
+    Returns
+    -------
+    dict
+        The run's metrics without :data:`TIMING_KEYS`, and its verdict under ``verdict``.
+    """
+    from twin.scenarios.ncap.runner import run_concrete, verdict_of
+    metrics = run_concrete(scenario_file, params, perception=perception, aeb=aeb, seed=seed, out=out)
+    row = {k: v for k, v in metrics.items() if k not in TIMING_KEYS}
+    row["verdict"] = verdict_of(metrics)
+    return row
+
+
 # ================================================================================================ the sweep
 @dataclass
 class SweepResult:
@@ -566,5 +599,5 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
     return result
 
 
-__all__ = ["Job", "SweepResult", "run_sweep", "execute", "load_record", "record_row", "rows_table", "write_tables",
+__all__ = ["Job", "SweepResult", "run_sweep", "ncap_run", "execute", "load_record", "record_row", "rows_table", "write_tables",
            "prepare_out", "BACKENDS"]

@@ -174,3 +174,78 @@ def test_bad_arguments_are_refused_before_any_work(tmp_path):
     with pytest.raises(OutputError):
         run_sweep(jobs, toy_run, tmp_path / "other", progress=False)
     assert os.listdir(tmp_path / "other") == ["notes.txt"]
+
+
+# ------------------------------------------------------------------------------------------------ twin scenario sweep
+NCAP = REPO / "assets" / "ncap" / "OpenSCENARIO" / "NCAP" / "CA-FC_2026"
+
+
+def _variation(folder: Path, speeds=("20", "40")) -> Path:
+    """A two-run variation of the vendored CPNCO scenario (ego speed only)."""
+    elements = "".join(f'<Element value="{v}"/>' for v in speeds)
+    path = folder / "two.xosc"
+    path.write_text(
+        '<?xml version="1.0" encoding="utf-8"?>\n<OpenSCENARIO>'
+        '<FileHeader revMajor="1" revMinor="3" date="2026-01-01T00:00:00" description="test" author="test"/>'
+        f'<ParameterValueDistribution><ScenarioFile filepath="{NCAP / "CPNCO.xosc"}"/><Deterministic>'
+        f'<DeterministicSingleParameterDistribution parameterName="Ego_speed_kph"><DistributionSet>{elements}'
+        '</DistributionSet></DeterministicSingleParameterDistribution></Deterministic>'
+        '</ParameterValueDistribution></OpenSCENARIO>\n')
+    return path
+
+
+def _snapshot(root: Path) -> list:
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
+
+
+@pytest.mark.parametrize("args, option", [
+    (["--workers", "0"], "--workers"),
+    (["--workers", "1.5"], "--workers"),
+    (["--backend", "dask"], "--backend"),
+    (["--ray-address", "127.0.0.1:6379"], "--ray-address"),          # needs --backend ray
+    (["--perception", "camera"], "--perception"),
+    (["--seed", "-1"], "--seed"),
+    (["--out", "unrelated"], "--out"),
+    (["<concrete>"], "VARIATION"),                                    # a concrete scenario, not a variation
+    (["<missing>"], "VARIATION"),
+])
+def test_sweep_command_refuses_bad_input_in_one_line_with_exit_2(tmp_path, monkeypatch, args, option):
+    from click.testing import CliRunner
+
+    from twin.cli import main
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "unrelated").mkdir()
+    (tmp_path / "unrelated" / "keep.txt").write_text("x\n")
+    variation = _variation(tmp_path)
+    given = {"<concrete>": str(NCAP / "CPNCO.xosc"), "<missing>": str(tmp_path / "no.xosc")}
+    argv = [given.get(a, a) for a in args]
+    if not any(a.endswith(".xosc") for a in argv):
+        argv.append(str(variation))
+    if "--out" not in argv:
+        argv += ["--out", "new-sweep"]
+    before = _snapshot(tmp_path)
+    res = CliRunner().invoke(main, ["scenario", "sweep", *argv], catch_exceptions=False)
+    err = res.stderr.strip()
+    assert res.exit_code == 2, res.output
+    assert err and "\n" not in err and option in err and "Traceback" not in err, err
+    assert _snapshot(tmp_path) == before
+
+
+def test_sweep_command_runs_a_variation_and_resumes_it(tmp_path):
+    from click.testing import CliRunner
+
+    from twin.cli import main
+    variation = _variation(tmp_path)
+    out = tmp_path / "sweep"
+    argv = ["scenario", "sweep", str(variation), "--perception", "noisy", "--seed", "3", "--no-progress",
+            "--out", str(out)]
+    res = CliRunner().invoke(main, argv, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert "2 ok, 0 errors (2 run now, 0 kept from before)" in res.stdout
+    rows = _table(out)
+    assert [r["param.Ego_speed_kph"] for r in rows] == ["20", "40"] and {r["status"] for r in rows} == {"ok"}
+    assert all(r["verdict.scenario_id"] == "CPNCO" for r in rows) and "wall_time_s" not in rows[0]
+    assert all((out / "runs" / r["job_id"] / "metrics.json").is_file() for r in rows)
+    res = CliRunner().invoke(main, argv, catch_exceptions=False)
+    assert res.exit_code == 0 and "(0 run now, 2 kept from before)" in res.stdout, res.output
+    assert _table(out) == rows

@@ -1,0 +1,134 @@
+"""``twin bench sweep``: a physics-only parameter sweep on 1 and 2 workers and on Ray, in the same run.
+
+Each job is a braking run of the paper scenario at one test speed, repeated ``repeats`` times with noisy
+perception (seeds 0 … repeats − 1) on one twin, so that a job costs about a second and the pool's start-up
+is not all that is timed. The same jobs go through :func:`twin.scenarios.ncap.sweep.run_sweep` four times,
+each into a fresh folder:
+
+- ``local_1``: one worker, in this process (the baseline; modules and compiled kernels already loaded);
+- ``local_2``: two worker processes (forkserver), started by the sweep and included in its time;
+- ``ray_2``: a local Ray cluster with two CPUs, started before the timed sweep (its start-up is reported
+  apart as ``ray_startup_s``);
+- ``ray_2_cold``: the same with the cluster's start-up and shutdown inside the timed sweep.
+
+Reported: wall time and runs per minute of each, ``speedup_2_workers`` = local_1 / local_2 wall time
+(target ≥ 1.8 on two free cores), ``ray_overhead_ratio`` = ray_2 / local_2 wall time, and whether the four
+tables are identical row for row.
+"""
+from __future__ import annotations
+
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+SWEEP_TARGETS = {"speedup_2_workers": 1.8}
+
+
+def brake_job(params: dict, out: Path, repeats: int = 1) -> dict:
+    """One job of the bench: the paper braking run at ``params["speed_mps"]``, ``repeats`` noisy seeds.
+
+    Parameters
+    ----------
+    params : dict
+        ``speed_mps``: the test speed, m/s.
+    out : Path
+        The run's folder (nothing is written there: the metrics go into the sweep's table).
+    repeats : int
+        Runs on one twin, perception noisy with seeds 0 … repeats − 1.
+
+    Returns
+    -------
+    dict
+        Simulated time, collisions, and the smallest and mean final gap over the repeats.
+    """
+    from twin.scenarios.braking import BrakeScenario, run_brake, scene_for
+    from twin.sim import Twin
+    base = BrakeScenario(speed_mps=float(params["speed_mps"]), perception="noisy")
+    twin = Twin(scene_for(base))
+    gaps, collisions, sim_s = [], 0, 0.0
+    for seed in range(int(repeats)):
+        r = run_brake(base.model_copy(update={"seed": seed}), twin)
+        gaps.append(float(r.column("gap_m")[-1]))
+        collisions += bool(r.collision)
+        sim_s += float(r.column("time_s")[-1])
+    return {"sim_time_s": sim_s, "collisions": collisions, "min_final_gap_m": min(gaps),
+            "mean_final_gap_m": sum(gaps) / len(gaps)}
+
+
+def _table(out: Path) -> list[dict]:
+    import pyarrow.parquet as pq
+    return pq.read_table(out / "results.parquet").to_pylist()
+
+
+def bench_sweep(runs: int = 8, repeats: int = 20, ray: bool = True) -> dict:
+    """Time the same sweep of ``runs`` jobs with 1 and 2 local workers and on Ray (see the module notes).
+
+    Parameters
+    ----------
+    runs : int
+        Jobs (test speeds evenly from 5 to 12 m/s).
+    repeats : int
+        Braking runs per job.
+    ray : bool
+        Also time the Ray backend.
+
+    Returns
+    -------
+    dict
+        The bench report (JSON data).
+    """
+    from twin.scenarios.ncap.sweep import Job, run_sweep
+    speeds = [5.0 + 7.0 * i / max(1, runs - 1) for i in range(runs)]
+    jobs = [Job({"speed_mps": round(v, 4)}, {"repeats": int(repeats)}) for v in speeds]
+    legs: dict[str, dict] = {}
+    tables: dict[str, list] = {}
+    ray_startup_s = None
+    with tempfile.TemporaryDirectory(prefix="twin-bench-sweep-") as tmp:
+        def leg(name: str, **kw) -> None:
+            out = Path(tmp) / name
+            t0 = time.perf_counter()
+            res = run_sweep(jobs, brake_job, out, progress=False, **kw)
+            wall = time.perf_counter() - t0
+            legs[name] = {"wall_s": wall, "runs_per_min": 60.0 * len(jobs) / wall, "ok": res.n_ok,
+                          "errors": res.n_error, **{k: v for k, v in kw.items()}}
+            tables[name] = _table(out)
+
+        leg("local_1", workers=1, backend="local")
+        leg("local_2", workers=2, backend="local")
+        if ray:
+            from twin.scenarios.ncap.sweep import _ray_init
+            import ray as ray_mod
+            t0 = time.perf_counter()
+            _ray_init(2, None)
+            ray_startup_s = time.perf_counter() - t0
+            try:
+                leg("ray_2", workers=2, backend="ray")
+            finally:
+                ray_mod.shutdown()
+            leg("ray_2_cold", workers=2, backend="ray")
+    names = list(tables)
+    identical = all(tables[n] == tables[names[0]] for n in names)
+    speedup = legs["local_1"]["wall_s"] / legs["local_2"]["wall_s"]
+    result = {
+        "runs": runs, "repeats": repeats, "speeds_mps": [j.params["speed_mps"] for j in jobs],
+        "sim_time_s": sum(r["sim_time_s"] for r in tables["local_1"]),
+        "legs": legs,
+        "speedup_2_workers": speedup,
+        "runs_per_min_1_worker": legs["local_1"]["runs_per_min"],
+        "runs_per_min_2_workers": legs["local_2"]["runs_per_min"],
+        "identical_tables": identical,
+        "targets": SWEEP_TARGETS,
+        "meets_targets": bool(speedup >= SWEEP_TARGETS["speedup_2_workers"]),
+        "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0], "python": platform.python_version(),
+                    "processor": platform.processor() or platform.machine()},
+    }
+    if ray:
+        result.update({
+            "ray_startup_s": ray_startup_s,
+            "ray_overhead_ratio": legs["ray_2"]["wall_s"] / legs["local_2"]["wall_s"],
+            "ray_overhead_s": legs["ray_2"]["wall_s"] - legs["local_2"]["wall_s"],
+            "ray_cold_overhead_ratio": legs["ray_2_cold"]["wall_s"] / legs["local_2"]["wall_s"],
+        })
+    return result

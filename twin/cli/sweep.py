@@ -1,0 +1,59 @@
+"""``twin scenario sweep``: every concrete scenario of a variation file, on a local pool or on Ray.
+
+Attached to the ``twin scenario`` group by :mod:`twin.cli` (this module imports no other command module).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from twin.cli.options import Bounded, InputPath, OneOf, Text, out_dir_option, refuse, seed_option
+
+PERCEPTIONS = ("truth", "noisy", "camera")
+"""Range sources of a run (camera: refused until the NCAP runner has it)."""
+WORKERS_MAX = 512
+"""Most runs at a time."""
+
+
+@click.command("sweep")
+@click.option("--perception", type=OneOf(PERCEPTIONS, "a perception"), default="truth", show_default=True,
+              help="What the AEB sees: exact pedestrian state, or noisy camera-like ranging (camera: not yet "
+                   "available for NCAP scenarios).")
+@click.option("--workers", type=Bounded(1, WORKERS_MAX, integer=True), default=1, show_default=True,
+              help="Runs at a time (local: worker processes, 1 runs in this process; ray: CPUs of a local cluster).")
+@click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True,
+              help="local: a process pool on this machine; ray: Ray tasks (a local loopback-only cluster, or the "
+                   "one at --ray-address).")
+@click.option("--ray-address", type=Text("a Ray cluster address (auto, or host:port)"), default=None,
+              help="Join this running Ray cluster (auto, or host:port) instead of starting a local one.")
+@click.option("--no-aeb", is_flag=True, help="The driver holds the speed throughout: no emergency braking.")
+@seed_option("Seed of every run's noisy perception.")
+@click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
+@out_dir_option("Sweep folder: runs/<job_id>/ per run, results.parquet and results.csv. A previous sweep folder "
+                "is resumed: its finished runs are kept.", required=True)
+@click.argument("variation", type=InputPath(suffixes=(".xosc",)), metavar="VARIATION")
+def sweep(variation: Path, perception: str, workers: int, backend: str, ray_address: str | None, no_aeb: bool,
+          seed: int, no_progress: bool, out: Path) -> None:
+    """Run every concrete scenario of the ParameterValueDistribution VARIATION (an .xosc file)."""
+    if ray_address is not None and backend != "ray":
+        refuse(f"--ray-address {ray_address!r} applies to --backend ray only")
+    if perception == "camera":
+        refuse("--perception camera is not available for Euro NCAP scenarios yet; allowed: truth, noisy")
+    from twin.scenarios.ncap.errors import ScenarioError
+    from twin.scenarios.ncap.variations import read_variation
+    try:
+        var = read_variation(variation)
+    except ScenarioError as err:
+        refuse(f"VARIATION {str(variation)!r}: {' '.join(str(err).split())}")
+    if not var.combinations:
+        refuse(f"VARIATION {str(variation)!r}: no parameter combinations")
+    from twin.scenarios.ncap.sweep import Job, ncap_run, run_sweep
+    kwargs = {"scenario_file": str(var.scenario_file), "perception": perception, "aeb": not no_aeb, "seed": seed}
+    jobs = [Job(combo, kwargs) for combo in var.combinations]
+    res = run_sweep(jobs, ncap_run, out, workers=workers, backend=backend, ray_address=ray_address,
+                    progress=not no_progress)
+    click.echo(f"{len(jobs)} runs of {var.scenario_file.name}: {res.n_ok} ok, {res.n_error} errors "
+               f"({res.ran} run now, {res.skipped} kept from before); written {out}/results.parquet, results.csv")
+    if res.n_error:
+        raise SystemExit(1)
