@@ -62,7 +62,7 @@ def _table(out: Path) -> list[dict]:
     return pq.read_table(out / "results.parquet").to_pylist()
 
 
-def bench_sweep(runs: int = 8, repeats: int = 20, ray: bool = True) -> dict:
+def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True) -> dict:
     """Time the same sweep of ``runs`` jobs with 1 and 2 local workers and on Ray (see the module notes).
 
     Parameters

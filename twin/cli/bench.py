@@ -135,7 +135,7 @@ def can(out: Path, duration: float, can_interface: str, can_channel: str, bitrat
 @out_file_option()
 @click.option("--runs", type=Bounded(2, 256, integer=True), default=8, show_default=True,
               help="Jobs of the sweep (test speeds from 5 to 12 m/s).")
-@click.option("--repeats", type=Bounded(1, 1000, integer=True), default=20, show_default=True,
+@click.option("--repeats", type=Bounded(1, 1000, integer=True), default=40, show_default=True,
               help="Braking runs per job (noisy perception, one seed each).")
 @click.option("--no-ray", is_flag=True, help="Skip the Ray legs.")
 def sweep(out: Path, runs: int, repeats: int, no_ray: bool) -> None:
