@@ -1,0 +1,124 @@
+"""pytest plugin (entry point ``pytest11``: ``twin``): Euro NCAP scenarios as regression tests.
+
+Fixtures
+--------
+``twin_scenario``
+    A callable ``twin_scenario(path, perception=None, aeb=True, seed=0, **params) -> ScenarioResult``:
+    one concrete run of an OpenSCENARIO file (or a one-combination variation file) with the parameters
+    given as keywords, e.g. ``twin_scenario("assets/ncap/…/CPNA.xosc", Ego_speed_kph=40)``. Relative
+    paths resolve against the test's own folder first, then the pytest root.
+``twin_case``
+    One combination of a variation file named by the test's marker (below); use it with
+    ``twin_scenario(twin_case.scenario_file, **twin_case.params)``.
+
+Marker
+------
+``@pytest.mark.twin_variation("…/Variations/StandardRange/CPNA.xosc")`` parametrises a test that takes
+``twin_case`` over every combination of that variation file (ids such as ``Ego_speed_kph:40-ImpactLocation:25-…`` naming the parameters that vary, which ``-k`` can select).
+
+Option
+------
+``--twin-perception truth|noisy|camera`` sets the default perception of ``twin_scenario`` (default: truth).
+
+Loading the plugin imports nothing of the simulator; the first run does.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import pytest
+
+PERCEPTIONS = ("truth", "noisy", "camera")
+"""Allowed values of ``--twin-perception``."""
+
+
+@dataclass(frozen=True)
+class ScenarioResult:
+    """What ``twin_scenario`` returns: the run's flat metrics and its verdict."""
+
+    metrics: dict
+    verdict: dict = field(default_factory=dict)
+
+    @property
+    def collision(self) -> bool:
+        """Whether the car touched the pedestrian."""
+        return bool(self.metrics.get("collision"))
+
+
+@dataclass(frozen=True)
+class VariationCase:
+    """One combination of a variation file."""
+
+    scenario_file: Path
+    params: dict
+
+    def __str__(self) -> str:
+        return "-".join(f"{k}:{v}" for k, v in self.params.items())
+
+
+def pytest_addoption(parser) -> None:  # noqa: D103 - pytest hook
+    group = parser.getgroup("twin", "MKZ twin scenario runs")
+    group.addoption("--twin-perception", default="truth", choices=PERCEPTIONS,
+                    help="default perception of the twin_scenario fixture (truth, noisy or camera)")
+
+
+def pytest_configure(config) -> None:  # noqa: D103 - pytest hook
+    config.addinivalue_line("markers", "twin_variation(path): run the test once per combination of an "
+                                       "OpenSCENARIO variation file (fixture twin_case)")
+
+
+def _resolve(path, base: Path, root: Path) -> Path:
+    p = Path(path)
+    if p.is_absolute():
+        return p
+    for cand in (base / p, root / p):
+        if cand.exists():
+            return cand
+    return base / p
+
+
+def _case_id(params: dict, varied) -> str:
+    """``name:value`` of the parameters that take more than one value in the file (paths by their stem)."""
+    return "-".join(f"{k}:{Path(str(params[k])).stem if '/' in str(params[k]) else params[k]}"
+                    for k in varied if k in params)
+
+
+def pytest_generate_tests(metafunc) -> None:  # noqa: D103 - pytest hook
+    marker = metafunc.definition.get_closest_marker("twin_variation")
+    if marker is None or "twin_case" not in metafunc.fixturenames:
+        return
+    from twin.scenarios.ncap.variations import read_variation
+    path = _resolve(marker.args[0], Path(str(metafunc.definition.fspath)).parent, metafunc.config.rootpath)
+    var = read_variation(path)
+    cases = [VariationCase(var.scenario_file, dict(c)) for c in var.combinations]
+    varied = [k for k in var.parameters if len({str(c.params.get(k)) for c in cases}) > 1]
+    ids = [_case_id(c.params, varied) for c in cases]
+    metafunc.parametrize("twin_case", cases, ids=ids)
+
+
+@pytest.fixture
+def twin_case(request) -> VariationCase:
+    """One combination of the ``twin_variation`` marker's file (set by ``pytest_generate_tests``)."""
+    param = getattr(request, "param", None)
+    if param is None:
+        raise pytest.UsageError("twin_case needs @pytest.mark.twin_variation(path) on the test")
+    return param
+
+
+@pytest.fixture
+def twin_scenario(request):
+    """Run one concrete scenario: ``twin_scenario(path, perception=None, aeb=True, seed=0, **params)``."""
+    base = Path(str(request.node.fspath)).parent
+    root = request.config.rootpath
+    default_perception = request.config.getoption("--twin-perception")
+
+    def run(path, perception: Optional[str] = None, aeb: bool = True, seed: int = 0,
+            **params) -> ScenarioResult:
+        from twin.scenarios.ncap.runner import run_concrete, verdict_of
+        metrics = run_concrete(_resolve(path, base, root), params or None,
+                               perception=perception or default_perception, aeb=aeb, seed=seed)
+        return ScenarioResult(metrics, verdict_of(metrics))
+
+    return run
