@@ -81,6 +81,8 @@ class CameraLoop:
         """The latest delivered lane curvature (1/m) when a lane camera shares the frames, else None."""
         self.true_gap_fn = None
         """Callable giving the true gap now (m; e.g. along a curved road); default: the x difference."""
+        self.lane = None
+        """The :class:`~twin.sensors.lane_camera.LaneCamera` made by :meth:`lane_camera`, if any."""
         self.renders = 0
         """Frames rendered (one per camera frame, shared with the lane camera)."""
         self._shared: tuple[float, np.ndarray] | None = None
@@ -118,8 +120,9 @@ class CameraLoop:
         fixed latency as the pedestrian camera, so its frames are the pedestrian pipeline's frames)."""
         from twin.sensors.lane_camera import LaneCamera
         p = self.sensor.params
-        return LaneCamera(self.twin, rate_hz=p.rate_hz, latency_s=p.fixed_latency_s, seed=seed, camera=self.cam,
-                          frame_source=self.shared_frame)
+        self.lane = LaneCamera(self.twin, rate_hz=p.rate_hz, latency_s=p.fixed_latency_s, seed=seed, camera=self.cam,
+                               frame_source=self.shared_frame)
+        return self.lane
 
     def _pose(self) -> EgoPose:
         s = self.twin.state()
@@ -142,7 +145,9 @@ class CameraLoop:
             "detected": best_iou >= IOU_MATCH, "n_detections": len(rec.result.observations),
             "raw_range_m": raw,
             "measured_m": rec.measurement.distance_m if rec.measurement is not None else math.nan,
-            "wall_s": rec.wall_s, **rec.result.timings_ms,
+            "wall_s": rec.wall_s,
+            "aeb_curvature_1pm": rec.curvature_1pm if rec.curvature_1pm is not None else math.nan,
+            **rec.result.timings_ms,
         })
         if self._writer is not None:
             self._writer.write(self._annotate(rec, gt_box, true_gap))

@@ -87,13 +87,15 @@ class CameraRangeParams:
 
 @dataclass
 class FrameRecord:
-    """What happened at one camera frame (for metrics, plots and the video); ``rgb`` only in ``on_frame``."""
+    """What happened at one camera frame (for metrics, plots and the video); ``rgb`` only in ``on_frame``;
+    ``curvature_1pm`` the lane curvature the AEB course used (None: the yaw rate's)."""
 
     stamp_s: float
     result: FrameResult
     measurement: Optional[RangeMeasurement]
     wall_s: float
     rgb: np.ndarray | None = None
+    curvature_1pm: Optional[float] = None
 
 
 @dataclass
@@ -146,7 +148,7 @@ class CameraRange:
         latency = self.params.fixed_latency_s if self.params.latency == "fixed" else wall
         if meas is not None:
             self._in_flight.append((time_s + latency, meas))
-        record = FrameRecord(time_s, res, meas, wall, rgb)
+        record = FrameRecord(time_s, res, meas, wall, rgb, curvature)
         if self.on_frame is not None:
             self.on_frame(record)
         record.rgb = None  # frames are not kept (memory); on_frame may use them
