@@ -15,7 +15,8 @@ from typing import Optional
 
 from controllers.common import GRAVITY_MPS2
 from controllers.dbw import DbwCommand
-from controllers.longitudinal import LongitudinalConfig, LongitudinalOutput, LongitudinalPD, RangeMeasurement
+from controllers.longitudinal import LongitudinalConfig, LongitudinalOutput, RangeMeasurement
+from controllers.plugin import make_longitudinal
 from controllers.driver import SpeedHoldDriver
 
 
@@ -60,7 +61,8 @@ class BrakeTestController:
     ----------
     cfg : BrakeScenario
         Test speed, gains, stop distance, derivative source, output type (``ideal`` → TORQUE), control period
-        (the driver's integration step); any object with those fields.
+        (the driver's integration step), optionally ``controller`` (a ``module:factory`` of
+        :mod:`controllers.plugin`; default the paper's nested PD); any object with those fields.
     wheel_radius_m : float
         Wheel radius turning force into brake torque, m.
     feedforward_fraction : float
@@ -69,9 +71,10 @@ class BrakeTestController:
 
     def __init__(self, cfg, wheel_radius_m: float, feedforward_fraction: float = 0.0) -> None:
         self.cfg = cfg
-        self.ctl = LongitudinalPD(LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,
-                                                     wheel_radius_m=wheel_radius_m, derivative=cfg.derivative,
-                                                     output="torque" if cfg.ideal else "pedal"))
+        config = LongitudinalConfig(kp=cfg.kp, kd=cfg.kd, k=cfg.k, stop_distance_m=cfg.stop_distance_m,
+                                    wheel_radius_m=wheel_radius_m, derivative=cfg.derivative,
+                                    output="torque" if cfg.ideal else "pedal")
+        self.ctl = make_longitudinal(config, getattr(cfg, "controller", None))
         self.driver = SpeedHoldDriver(cfg.speed_mps, feedforward_fraction=feedforward_fraction)
         self.onset_s: Optional[float] = None
         self.last: Optional[LongitudinalOutput] = None

@@ -340,6 +340,29 @@ def check_dir(path: Path, option: str = "--out") -> Path:
     return Path(path)
 
 
+class ControllerFactory(click.ParamType):
+    """A longitudinal controller factory ``module:factory`` (:mod:`controllers.plugin`), imported to check it."""
+
+    name = "module:factory"
+
+    def convert(self, value, param, ctx):  # noqa: D102
+        from controllers.plugin import ControllerSpecError, load_factory
+        try:
+            load_factory(value)
+        except ControllerSpecError as err:
+            self.fail(f"{err}; allowed: an importable module and a callable in it, e.g. mypkg.ctl:make",
+                      param, ctx)
+        return value
+
+
+controller_option = click.option(
+    "--controller", type=ControllerFactory(), default=None,
+    help="Longitudinal controller factory module:factory, called with the run's LongitudinalConfig; its "
+         "update(measurement, speed_mps, time_s) returns a DbwCommand or LongitudinalOutput [default: the "
+         "paper's nested PD].")
+"""``--controller``: bring your own longitudinal controller (``twin brake``, ``twin scenario run|sweep``)."""
+
+
 class OverrideSpec(click.ParamType):
     """A scripted driver override ``KIND@START[:DURATION[:PEDAL]]`` (``twin.hil.ecu.OverrideEvent``)."""
 
@@ -521,7 +544,7 @@ BRAKE_FIELDS = {
     "pedestrian_in_path": "--pedestrian-in-path", "ideal": "--ideal", "surface": "--surface",
     "derivative": "--derivative", "max_time_s": "--max-time", "camera_hz": "--camera-hz", "latency": "--latency",
     "fixed_latency_s": "--fixed-latency", "tracker": "--no-tracker", "lateral": "--lateral", "road": "--road",
-    "radius_m": "--radius",
+    "radius_m": "--radius", "controller": "--controller",
 }
 """BrakeScenario field → option of ``twin brake`` (and ``twin hil --mode mirror``)."""
 
@@ -572,12 +595,14 @@ brake_scenario_options = _apply((
     click.option("--radius", type=Magnitude(20, 5000, "m"), default=150.0, show_default=True,
                  help="Curve radius with --road curved, m (20 ≤ |R| ≤ 5000; > 0 turns left). The curve starts "
                       "10 m ahead."),
+    controller_option,
 ))
 """The options of a braking run, shared by ``twin brake`` and ``twin hil --mode mirror``."""
 
 BRAKE_OPTION_NAMES = ("speed", "pedestrian_distance", "stop_distance", "perception", "seed", "kp", "kd", "k_gain",
                       "pedestrian_in_path", "ideal", "surface", "derivative", "max_time", "no_plots", "camera_hz",
-                      "latency", "fixed_latency", "no_tracker", "no_video", "lateral", "road", "radius")
+                      "latency", "fixed_latency", "no_tracker", "no_video", "lateral", "road", "radius",
+                      "controller")
 """Parameter names of :data:`brake_scenario_options`, in order."""
 
 
@@ -616,7 +641,7 @@ def brake_scenario(o: Mapping[str, object]):
             pedestrian_in_path=o["pedestrian_in_path"], ideal=o["ideal"], surface=o["surface"],
             derivative=o["derivative"], max_time_s=o["max_time"], camera_hz=o["camera_hz"], latency=o["latency"],
             fixed_latency_s=o["fixed_latency"], tracker=not o["no_tracker"], lateral=o["lateral"], road=o["road"],
-            radius_m=o["radius"])
+            radius_m=o["radius"], controller=o.get("controller"))
     if cfg.road == "curved":
         check_curve_fits(lambda r: scene_for(cfg.model_copy(update={"radius_m": r})).scene.road, cfg.radius_m,
                          f"a run with --pedestrian-distance {cfg.pedestrian_distance_m:g}")

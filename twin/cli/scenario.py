@@ -5,7 +5,8 @@ from pathlib import Path
 
 import click
 
-from twin.cli.options import Bounded, InputPath, OneOf, Text, out_dir_option, refuse, seed_option
+from twin.cli.options import (Bounded, InputPath, OneOf, Text, controller_option, out_dir_option, refuse,
+                              seed_option)
 
 PERCEPTIONS = ("truth", "noisy", "camera")
 
@@ -71,16 +72,18 @@ def _concrete(file: Path, assignments) -> tuple[Path, dict]:
               help="What the AEB sees: truth, noisy (noisy, delayed, dropping); camera is not available yet.")
 @click.option("--no-aeb", is_flag=True, help="No AEB: the driver holds the speed throughout.")
 @seed_option()
+@controller_option
 @out_dir_option("Output folder (replaced atomically when the run completes).", required=True)
 @click.argument("file", type=InputPath(suffixes=(".xosc",)))
-def run(file: Path, params, perception: str, no_aeb: bool, seed: int, out: Path) -> None:
+def run(file: Path, params, perception: str, no_aeb: bool, seed: int, controller: str | None, out: Path) -> None:
     """Run one concrete scenario FILE.xosc (or a variation with one combination); writes metrics.json,
     verdict.json, trace.csv and summary.png to --out."""
     if perception == "camera":
         refuse("--perception camera is not available for NCAP scenarios yet; use truth or noisy")
     base, merged = _concrete(file, params)
     from twin.scenarios.ncap.runner import run_concrete
-    metrics = run_concrete(base, merged, perception=perception, aeb=not no_aeb, seed=seed, out=out)
+    metrics = run_concrete(base, merged, perception=perception, aeb=not no_aeb, seed=seed, out=out,
+                           controller=controller)
     loc = metrics["actual_impact_location_pct"]
     click.echo(f"{metrics['scenario_id']} {metrics['ego_speed_kph']:g} km/h, impact location "
                f"{metrics['impact_location_pct']:g} %, {metrics['lighting']}: collision {metrics['collision']}, "

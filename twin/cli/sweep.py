@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from twin.cli.options import Bounded, InputPath, OneOf, Text, out_dir_option, refuse, seed_option
+from twin.cli.options import Bounded, InputPath, OneOf, Text, controller_option, out_dir_option, refuse, seed_option
 
 PERCEPTIONS = ("truth", "noisy", "camera")
 """Range sources of a run (camera: refused until the NCAP runner has it)."""
@@ -30,11 +30,12 @@ WORKERS_MAX = 512
 @click.option("--no-aeb", is_flag=True, help="The driver holds the speed throughout: no emergency braking.")
 @seed_option("Seed of every run's noisy perception.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
+@controller_option
 @out_dir_option("Sweep folder: runs/<job_id>/ per run, results.parquet and results.csv. A previous sweep folder "
                 "is resumed: its finished runs are kept.", required=True)
 @click.argument("variation", type=InputPath(suffixes=(".xosc",)), metavar="VARIATION")
 def sweep(variation: Path, perception: str, workers: int, backend: str, ray_address: str | None, no_aeb: bool,
-          seed: int, no_progress: bool, out: Path) -> None:
+          seed: int, no_progress: bool, controller: str | None, out: Path) -> None:
     """Run every concrete scenario of the ParameterValueDistribution VARIATION (an .xosc file)."""
     if ray_address is not None and backend != "ray":
         refuse(f"--ray-address {ray_address!r} applies to --backend ray only")
@@ -50,6 +51,8 @@ def sweep(variation: Path, perception: str, workers: int, backend: str, ray_addr
         refuse(f"VARIATION {str(variation)!r}: no parameter combinations")
     from twin.scenarios.ncap.sweep import Job, ncap_run, run_sweep
     kwargs = {"scenario_file": str(var.scenario_file), "perception": perception, "aeb": not no_aeb, "seed": seed}
+    if controller is not None:   # only when given, so the job ids (hashes of the kwargs) of default sweeps stay
+        kwargs["controller"] = controller
     jobs = [Job(combo, kwargs) for combo in var.combinations]
     res = run_sweep(jobs, ncap_run, out, workers=workers, backend=backend, ray_address=ray_address,
                     progress=not no_progress)

@@ -96,6 +96,8 @@ class BrakeScenario(BaseModel):
     lateral: Literal["none", "keep"] = "none"
     road: Literal["straight", "curved"] = "straight"
     radius_m: float = Field(150.0, description="curve radius (road curved), m; |R| ≥ 20, > 0 turns left")
+    controller: Optional[str] = Field(None, description="longitudinal controller factory module:factory "
+                                                        "(controllers.plugin); None: the paper's nested PD")
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "BrakeScenario":

@@ -24,7 +24,8 @@ import pytest
 from click.testing import CliRunner
 
 from twin.cli import main
-from twin.cli.options import (Bounded, DatasetDir, InputPath, OneOf, OutputDir, OutputFile, OverrideSpec, Text)
+from twin.cli.options import (Bounded, ControllerFactory, DatasetDir, InputPath, OneOf, OutputDir, OutputFile,
+                              OverrideSpec, Text)
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -96,6 +97,9 @@ def bad_values(t: click.ParamType) -> list[tuple[str, str]]:
                 ("wrong suffix", "x.wrong-suffix"), ("empty", "")]
     if isinstance(t, Text):
         return [("empty", ""), ("blank", "   ")]
+    if isinstance(t, ControllerFactory):
+        return [("no colon", "mymodule"), ("missing module", "no_such_module_xyz:make"),
+                ("missing factory", "math:no_such_factory"), ("not callable", "math:pi"), ("empty", "")]
     if isinstance(t, OverrideSpec):
         return [("garbage", "garbage"), ("unknown kind", "clutch@1"), ("nan start", "brake@nan"),
                 ("negative start", "brake@-1"), ("pedal above 1", "brake@1:1:2")]

@@ -284,7 +284,8 @@ class NcapTask(Task):
 
     columns = TRACE_COLUMNS
 
-    def __init__(self, twin, plan: Plan, aeb: bool, perception: str, seed: int) -> None:
+    def __init__(self, twin, plan: Plan, aeb: bool, perception: str, seed: int,
+                 controller: str | None = None) -> None:
         from controllers.dbw.controller_node import BrakeTestController, speed_hold_feedforward
         from twin.scenarios.braking import BrakeScenario
         self.twin, self.plan, self.aeb = twin, plan, aeb
@@ -293,7 +294,8 @@ class NcapTask(Task):
         mount_x = float(twin.mount_pos()[0])
         self.mount_to_bumper_m = float(twin.bumper_pos()[0]) - mount_x
         cfg = BrakeScenario(speed_mps=min(40.0, plan.speed_mps), pedestrian_distance_m=100.0,
-                            stop_distance_m=self.mount_to_bumper_m + AEB_STOP_MARGIN_M, seed=seed)
+                            stop_distance_m=self.mount_to_bumper_m + AEB_STOP_MARGIN_M, seed=seed,
+                            controller=controller)
         ff = speed_hold_feedforward(plan.speed_mps, twin.total_mass_kg, twin.wheel_radius_m,
                                     veh.aero.drag_coeff_n_s2_m2, veh.tire.rolling_resistance,
                                     veh.powertrain.max_wheel_torque_nm)
@@ -520,7 +522,7 @@ def _as(like, value):
 
 # ============================================================================================ the API
 def run_concrete(scenario_file, params: dict | None = None, perception: str = "truth", aeb: bool = True,
-                 seed: int = 0, out: Path | None = None) -> dict:
+                 seed: int = 0, out: Path | None = None, controller: str | None = None) -> dict:
     """Run one concrete NCAP scenario on the twin and return its flat, JSON-able metrics.
 
     Parameters
@@ -538,6 +540,8 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
         Seed of the noisy perception.
     out : Path, optional
         Output folder: ``metrics.json``, ``verdict.json``, ``trace.csv``, ``summary.png``, written atomically.
+    controller : str, optional
+        A longitudinal controller factory ``module:factory`` (:mod:`controllers.plugin`); default the paper's.
 
     Returns
     -------
@@ -557,7 +561,7 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     plan = make_plan(sc)
     twin = Twin(twin_config(plan))
     twin.reset(speed_mps=plan.speed_mps)
-    task = NcapTask(twin, plan, aeb, perception, seed)
+    task = NcapTask(twin, plan, aeb, perception, seed, controller)
     loop = run_loop(twin, Rates(TIMESTEP_S, TRACE_PERIOD_S, CONTROL_PERIOD_S), task, task.max_time_s + 1.0)
     trace = loop.trace
     ix = TRACE_COLUMNS.index
