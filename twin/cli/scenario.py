@@ -92,6 +92,24 @@ def run(file: Path, params, perception: str, no_aeb: bool, seed: int, controller
                + f", speed reduction {metrics['speed_reduction_kph']:.1f} km/h; outputs in {out}/")
 
 
+@scenario.command("report")
+@out_dir_option("Report folder: report.html (score and colour grids) and grading/ (the calculator's workbooks).",
+                required=True)
+@click.argument("sweeps", nargs=-1, required=True, type=InputPath(folder=True, contents=("", (".parquet",))),
+                metavar="SWEEP_DIR...")
+def report(sweeps, out: Path) -> None:
+    """Grade the finished runs of one or more `twin scenario sweep` folders together with the Euro NCAP
+    calculator (e.g. the StandardRange sweeps of CPNA, CPFA, CPNCO and CPLA) and write report.html."""
+    for folder in sweeps:
+        if not (Path(folder) / "results.parquet").is_file():
+            refuse(f"SWEEP_DIR {str(folder)!r}: no results.parquet (not a `twin scenario sweep` folder)")
+    from twin.artifacts import atomic_output_dir
+    from twin.scenarios.ncap.report import grade_and_report
+    with atomic_output_dir(out) as tmp:
+        line = grade_and_report(list(sweeps), tmp)
+    click.echo(line.replace(str(tmp), str(out)))
+
+
 @scenario.command("list")
 @click.argument("folder", type=InputPath(folder=True))
 def list_(folder: Path) -> None:

@@ -30,12 +30,13 @@ WORKERS_MAX = 512
 @click.option("--no-aeb", is_flag=True, help="The driver holds the speed throughout: no emergency braking.")
 @seed_option("Seed of every run's noisy perception.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
+@click.option("--no-grade", is_flag=True, help="Skip the Euro NCAP calculator and report.html.")
 @controller_option
 @out_dir_option("Sweep folder: runs/<job_id>/ per run, results.parquet and results.csv. A previous sweep folder "
                 "is resumed: its finished runs are kept.", required=True)
 @click.argument("variation", type=InputPath(suffixes=(".xosc",)), metavar="VARIATION")
 def sweep(variation: Path, perception: str, workers: int, backend: str, ray_address: str | None, no_aeb: bool,
-          seed: int, no_progress: bool, controller: str | None, out: Path) -> None:
+          seed: int, no_progress: bool, no_grade: bool, controller: str | None, out: Path) -> None:
     """Run every concrete scenario of the ParameterValueDistribution VARIATION (an .xosc file)."""
     if ray_address is not None and backend != "ray":
         refuse(f"--ray-address {ray_address!r} applies to --backend ray only")
@@ -58,5 +59,8 @@ def sweep(variation: Path, perception: str, workers: int, backend: str, ray_addr
                     progress=not no_progress)
     click.echo(f"{len(jobs)} runs of {var.scenario_file.name}: {res.n_ok} ok, {res.n_error} errors "
                f"({res.ran} run now, {res.skipped} kept from before); written {out}/results.parquet, results.csv")
+    if not no_grade and res.n_ok:
+        from twin.scenarios.ncap.report import grade_and_report
+        click.echo(grade_and_report([out], out))
     if res.n_error:
         raise SystemExit(1)

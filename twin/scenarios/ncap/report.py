@@ -192,3 +192,34 @@ def write_report(results_rows: list, grading: Optional[Mapping[str, Any]], out: 
     with atomic_output_file(out, suffixes=(".html",)) as tmp:
         Path(tmp).write_text(text, encoding="utf-8")
     return Path(out)
+
+
+def sweep_rows(folders) -> list:
+    """The finished runs (``status`` ok) of the sweep folders' ``results.parquet`` tables, as row dicts."""
+    import pandas as pd
+    rows = []
+    for folder in folders:
+        table = pd.read_parquet(Path(folder) / "results.parquet")
+        table = table[table["status"] == "ok"]
+        rows.extend(table.astype(object).where(table.notna(), None).to_dict("records"))
+    return rows
+
+
+def grade_and_report(folders, out: Path, seed: int = 0) -> str:
+    """Grade the finished runs of one or more sweep folders with the Euro NCAP calculator and write
+    ``out/report.html`` (the workbooks go to ``out/grading/``); returns a one-line summary.
+
+    A calculator failure is reported in the summary line and the report is written without its score.
+    """
+    from twin.scenarios.ncap.grading import grade
+    out = Path(out)
+    rows = sweep_rows(folders)
+    try:
+        grading = grade(rows, out / "grading", seed=seed)
+        score = (f"Euro NCAP calculator: pedestrian & cyclist {grading['pedestrian_cyclist_score']:g} of "
+                 f"{grading['pedestrian_cyclist_max']:g} points")
+    except Exception as err:  # noqa: BLE001 - the sweep's results stand without the calculator
+        grading = None
+        score = f"Euro NCAP calculator failed ({type(err).__name__}: {' '.join(str(err).split())[:200]})"
+    write_report(rows, grading, out / "report.html")
+    return f"{score}; {len(rows)} runs graded; written {out / 'report.html'}"

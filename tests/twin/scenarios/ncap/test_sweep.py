@@ -249,3 +249,25 @@ def test_sweep_command_runs_a_variation_and_resumes_it(tmp_path):
     res = CliRunner().invoke(main, argv, catch_exceptions=False)
     assert res.exit_code == 0 and "(0 run now, 2 kept from before)" in res.stdout, res.output
     assert _table(out) == rows
+
+
+def test_sweep_grades_with_the_calculator_and_report_joins_sweeps(tmp_path):
+    from click.testing import CliRunner
+
+    from twin.cli import main
+    variation = _variation(tmp_path)
+    out = tmp_path / "sweep"
+    res = CliRunner().invoke(main, ["scenario", "sweep", str(variation), "--no-progress", "--out", str(out)],
+                             catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert "Euro NCAP calculator: pedestrian & cyclist" in res.stdout and (out / "report.html").is_file()
+    html = (out / "report.html").read_text()
+    assert "CPNCO" in html and "data:image/png;base64," in html and "src=\"http" not in html
+    assert (out / "grading" / "ca_filled.xlsx").is_file()
+    rep = tmp_path / "report"
+    res = CliRunner().invoke(main, ["scenario", "report", str(out), str(out), "--out", str(rep)],
+                             catch_exceptions=False)
+    assert res.exit_code == 0 and "4 runs graded" in res.stdout, res.output
+    assert (rep / "report.html").is_file() and (rep / ".twin-run").is_file()
+    res = CliRunner().invoke(main, ["scenario", "report", str(tmp_path), "--out", str(tmp_path / "r2")])
+    assert res.exit_code == 2 and not (tmp_path / "r2").exists()
