@@ -69,7 +69,8 @@ def _concrete(file: Path, assignments) -> tuple[Path, dict]:
 @click.option("--param", "params", type=ParamAssignment("NAME=VALUE"), multiple=True,
               help="Set a scenario parameter (repeatable), e.g. --param Ego_speed_kph=40.")
 @click.option("--perception", type=OneOf(PERCEPTIONS, "a perception"), default="truth", show_default=True,
-              help="What the AEB sees: truth, noisy (noisy, delayed, dropping); camera is not available yet.")
+              help="What the AEB sees: truth, noisy (noisy, delayed, dropping), camera (roof camera at 15 Hz, "
+                   "YOLOv5 + 3D box + tracker, 0.10 s latency).")
 @click.option("--no-aeb", is_flag=True, help="No AEB: the driver holds the speed throughout.")
 @seed_option()
 @controller_option
@@ -78,8 +79,6 @@ def _concrete(file: Path, assignments) -> tuple[Path, dict]:
 def run(file: Path, params, perception: str, no_aeb: bool, seed: int, controller: str | None, out: Path) -> None:
     """Run one concrete scenario FILE.xosc (or a variation with one combination); writes metrics.json,
     verdict.json, trace.csv and summary.png to --out."""
-    if perception == "camera":
-        refuse("--perception camera is not available for NCAP scenarios yet; use truth or noisy")
     base, merged = _concrete(file, params)
     from twin.scenarios.ncap.runner import run_concrete
     metrics = run_concrete(base, merged, perception=perception, aeb=not no_aeb, seed=seed, out=out,

@@ -11,15 +11,15 @@ import click
 from twin.cli.options import Bounded, InputPath, OneOf, Text, controller_option, out_dir_option, refuse, seed_option
 
 PERCEPTIONS = ("truth", "noisy", "camera")
-"""Range sources of a run (camera: refused until the NCAP runner has it)."""
+"""Range sources of a run (camera: the roof camera through the perception pipeline)."""
 WORKERS_MAX = 512
 """Most runs at a time."""
 
 
 @click.command("sweep")
 @click.option("--perception", type=OneOf(PERCEPTIONS, "a perception"), default="truth", show_default=True,
-              help="What the AEB sees: exact pedestrian state, or noisy camera-like ranging (camera: not yet "
-                   "available for NCAP scenarios).")
+              help="What the AEB sees: exact pedestrian state, noisy camera-like ranging, or the roof camera (rendered "
+                   "frames, YOLOv5 + tracker, 15 Hz, 0.10 s latency; slow: about a minute of CPU a run).")
 @click.option("--workers", type=Bounded(1, WORKERS_MAX, integer=True), default=1, show_default=True,
               help="Runs at a time (local: worker processes, 1 runs in this process; ray: CPUs of a local cluster).")
 @click.option("--backend", type=click.Choice(["local", "ray"]), default="local", show_default=True,
@@ -40,8 +40,6 @@ def sweep(variation: Path, perception: str, workers: int, backend: str, ray_addr
     """Run every concrete scenario of the ParameterValueDistribution VARIATION (an .xosc file)."""
     if ray_address is not None and backend != "ray":
         refuse(f"--ray-address {ray_address!r} applies to --backend ray only")
-    if perception == "camera":
-        refuse("--perception camera is not available for Euro NCAP scenarios yet; allowed: truth, noisy")
     from twin.scenarios.ncap.errors import ScenarioError
     from twin.scenarios.ncap.variations import read_variation
     try:

@@ -276,10 +276,12 @@ class NcapTask(Task):
         The resolved scenario.
     aeb : bool
         Brake for the pedestrian (False: the driver holds the speed throughout).
-    perception : {"truth", "noisy"}
-        What the AEB sees of the pedestrian.
+    perception : {"truth", "noisy", "camera"}
+        What the AEB sees of the pedestrian (camera: :class:`~twin.scenarios.ncap.camera.NcapCamera`).
     seed : int
-        Seed of the noisy perception.
+        Seed of the noisy perception and of the camera's sensor noise.
+    controller : str, optional
+        A longitudinal controller factory ``module:factory``.
     """
 
     columns = TRACE_COLUMNS
@@ -302,10 +304,16 @@ class NcapTask(Task):
         self.node = BrakeTestController(cfg, twin.wheel_radius_m, ff)
         from controllers.aeb import AebConfig, PathConflictPredictor
         mount = twin.mount_pos()
-        self.predictor = PathConflictPredictor(AebConfig(
+        aeb_config = AebConfig(
             car_half_width_m=0.5 * sc.ego.width_m, front_from_mount_m=self.mount_to_bumper_m,
-            centre_y_from_mount_m=float(twin.chassis_pos()[1]) - float(mount[1])))
+            centre_y_from_mount_m=float(twin.chassis_pos()[1]) - float(mount[1]))
+        self.predictor = PathConflictPredictor(aeb_config)
         self.noisy = NoisyPedestrian(seed) if perception == "noisy" else None
+        self.camera = None
+        if perception == "camera":
+            from twin.scenarios.ncap.camera import NcapCamera
+            self.camera = NcapCamera(twin, aeb_config, plan.motion.start[0], seed)
+            self.camera.true_gap_fn = lambda: self.ped[0] - self.twin.state().mount_x_m
         self.x0_m = float(twin.chassis_pos()[0])
         self.variables = dict(sc.variables)
         self.lights: dict[str, str] = {}
@@ -466,13 +474,21 @@ class NcapTask(Task):
                 rel = got[:4] if got is not None else None
                 var = got[4] if got is not None else 0.0
             travelled = state.chassis_x_m - self.x0_m
-            conflict = None
-            if rel is not None:
-                est = PedestrianEstimate(x_m=rel[0], y_m=rel[1], vx_mps=rel[2], vy_mps=rel[3], var_pos_m2=var)
-                conflict = self.predictor.nearest([est], max(0.0, self.speed_mps), self.twin.yaw_rate_rad_s)
-            if conflict is not None:
-                self.last_conflict = (time_s, conflict.distance_m, travelled)
-            if self.last_conflict is not None and (conflict is not None or self.node.onset_s is not None):
+            seen = False
+            if self.camera is not None:
+                # the frame's tracks → the predictor at the frame's time; delivered a latency later
+                m, travel_then, seen = self.camera.poll(time_s, travelled)
+                if seen:
+                    self.last_conflict = (m.stamp_s, m.distance_m, travel_then)
+            else:
+                conflict = None
+                if rel is not None:
+                    est = PedestrianEstimate(x_m=rel[0], y_m=rel[1], vx_mps=rel[2], vy_mps=rel[3], var_pos_m2=var)
+                    conflict = self.predictor.nearest([est], max(0.0, self.speed_mps), self.twin.yaw_rate_rad_s)
+                if conflict is not None:
+                    seen = True
+                    self.last_conflict = (time_s, conflict.distance_m, travelled)
+            if self.last_conflict is not None and (seen or self.node.onset_s is not None):
                 # a conflict once seen is held while braking (distance less the travel since), so the brake
                 # does not let go when the pedestrian clears the corridor mid-stop
                 _, d, trav0 = self.last_conflict
@@ -532,12 +548,12 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     params : dict, optional
         Parameter values (name → value or text), e.g. one combination of a variation file.
     perception : {"truth", "noisy", "camera"}
-        What the AEB sees: the exact pedestrian state, or a noisy, delayed, dropping one. ``camera`` is refused
-        (:class:`ValueError`) for now.
+        What the AEB sees: the exact pedestrian state, a noisy, delayed, dropping one, or the roof camera's
+        frames through the perception pipeline (15 Hz, 0.10 s latency; :mod:`twin.scenarios.ncap.camera`).
     aeb : bool
         False: the driver holds the speed throughout (the car strikes the pedestrian where the file puts it).
     seed : int
-        Seed of the noisy perception.
+        Seed of the noisy perception and of the camera's sensor noise (same seed → same metrics).
     out : Path, optional
         Output folder: ``metrics.json``, ``verdict.json``, ``trace.csv``, ``summary.png``, written atomically.
     controller : str, optional
@@ -552,8 +568,6 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     """
     if perception not in PERCEPTIONS:
         raise ValueError(f"perception={perception!r}: allowed {', '.join(PERCEPTIONS)}")
-    if perception == "camera":
-        raise ValueError("perception='camera' is not available for NCAP scenarios yet: use truth or noisy")
     from twin.metrics import count_reversals, filtered_accel
     from twin.sim import Twin
     wall0 = time.perf_counter()
@@ -562,7 +576,11 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     twin = Twin(twin_config(plan))
     twin.reset(speed_mps=plan.speed_mps)
     task = NcapTask(twin, plan, aeb, perception, seed, controller)
-    loop = run_loop(twin, Rates(TIMESTEP_S, TRACE_PERIOD_S, CONTROL_PERIOD_S), task, task.max_time_s + 1.0)
+    try:
+        loop = run_loop(twin, Rates(TIMESTEP_S, TRACE_PERIOD_S, CONTROL_PERIOD_S), task, task.max_time_s + 1.0)
+    finally:
+        if task.camera is not None:
+            task.camera.close()
     trace = loop.trace
     ix = TRACE_COLUMNS.index
     speed = trace[:, ix("speed_mps")]
@@ -603,6 +621,8 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
         "sim_time_s": float(trace[-1, 0]) if loop.ticks else 0.0,
         "wall_time_s": time.perf_counter() - wall0,
     }
+    if task.camera is not None:
+        metrics.update(task.camera.metrics())
     if out is not None:
         write_outputs(Path(out), metrics, trace)
     return metrics

@@ -56,7 +56,7 @@ def test_bad_params_are_one_line_refusals_before_any_work(tmp_path):
     _refused([CPNA, "--param", "Ego_speed_kph=fast", "--out", str(out)], "--param", "Ego_speed_kph")
     _refused([CPNA, "--param", "ImpactLocation", "--out", str(out)], "--param", "NAME=VALUE")
     _refused([CPNA, "--param", "Ego_width=2", "--out", str(out)], "--param", "MKZ")
-    _refused([CPNA, "--perception", "camera", "--out", str(out)], "--perception camera")
+    _refused([CPNA, "--perception", "lidar", "--out", str(out)], "--perception")
     _refused([str(BASE / "Variations" / "StandardRange" / "CPNA.xosc"), "--out", str(out)], "36 combinations")
     assert not out.exists()
 

@@ -96,6 +96,6 @@ def test_outputs_and_noisy_perception(tmp_path):
     assert tuple(header) == TRACE_COLUMNS
 
 
-def test_camera_perception_is_refused():
-    with pytest.raises(ValueError, match="camera"):
-        _run("CPNA", 40, 50, perception="camera")
+def test_unknown_perception_is_refused():
+    with pytest.raises(ValueError, match="perception='lidar'"):
+        _run("CPNA", 40, 50, perception="lidar")

@@ -203,7 +203,7 @@ def _snapshot(root: Path) -> list:
     (["--workers", "1.5"], "--workers"),
     (["--backend", "dask"], "--backend"),
     (["--ray-address", "127.0.0.1:6379"], "--ray-address"),          # needs --backend ray
-    (["--perception", "camera"], "--perception"),
+    (["--perception", "lidar"], "--perception"),
     (["--seed", "-1"], "--seed"),
     (["--out", "unrelated"], "--out"),
     (["<concrete>"], "VARIATION"),                                    # a concrete scenario, not a variation
