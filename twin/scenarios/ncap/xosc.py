@@ -290,6 +290,10 @@ class Entity:
     center_x_m: float
 
 
+CLOTHOID_STEP_M = 0.1
+"""Largest spacing of the vertices a ClothoidSpline is sampled into, m."""
+
+
 @dataclass(frozen=True)
 class Pose:
     """A position in the road frame: ``s_m`` along road 0, ``t_m`` to the left, absolute heading, rad."""
@@ -454,7 +458,9 @@ class _Reader:
         if traj.get("closed", "false") != "false":
             raise at(traj, "a closed trajectory is not supported")
         shape = _one(traj, "Shape", "ParameterDeclarations")
-        line = _child(shape, ("Polyline",))
+        line = _child(shape, ("Polyline", "ClothoidSpline"))
+        if line.tag == "ClothoidSpline":
+            return self.clothoid_spline(line, scope, poses, road)
         verts = []
         for v in _kids(line, "Vertex"):
             if v.get("time") is not None:
@@ -462,6 +468,53 @@ class _Reader:
             verts.append(self.position(_one(v, "Position"), scope, poses, road))
         if len(verts) < 2:
             raise at(line, "a Polyline needs at least two vertices")
+        return verts
+
+    def clothoid_spline(self, spline, scope: Mapping, poses, road) -> list[Pose]:
+        """A ``ClothoidSpline`` sampled into polyline vertices (at most :data:`CLOTHOID_STEP_M` apart).
+
+        Each segment's curvature changes linearly from ``curvatureStart`` to ``curvatureEnd`` over its
+        ``length``; per step the heading advances by the midpoint curvature and the position along the
+        midpoint heading. A segment of zero curvature is a single edge. The first segment needs a ``PositionStart`` (its orientation is the start heading); a
+        later ``PositionStart`` restarts the curve there. ``hOffset`` turns a segment's start heading. Segment
+        times (``timeStart``/``timeEnd``) are refused, as polyline vertex times are.
+        """
+        segs = _kids(spline, "ClothoidSplineSegment")
+        if not segs:
+            raise at(spline, "a ClothoidSpline needs at least one ClothoidSplineSegment")
+        verts: list[Pose] = []
+        s_m = t_m = h = 0.0
+        for k, seg in enumerate(segs):
+            for a in ("timeStart", "timeEnd"):
+                if seg.get(a) is not None:
+                    raise at(seg, f"ClothoidSplineSegment {a} is not supported (TimeReference None only)")
+            start = _kids(seg, "PositionStart")
+            if start:
+                p0 = self.position(start[0], scope, poses, road)   # PositionStart is itself a Position
+                s_m, t_m, h = p0.s_m, p0.t_m, p0.heading_rad
+                if verts:
+                    verts.append(Pose(s_m, t_m, h))
+            elif k == 0:
+                raise at(seg, "the first ClothoidSplineSegment needs a PositionStart")
+            h += self.num(seg, "hOffset", scope, 0.0)
+            if not verts:
+                verts.append(Pose(s_m, t_m, h))
+            length = self.num(seg, "length", scope)
+            if not (math.isfinite(length) and length > 0.0):
+                raise at(seg, f"ClothoidSplineSegment length={length!r}: allowed > 0 m")
+            k0, k1 = self.num(seg, "curvatureStart", scope), self.num(seg, "curvatureEnd", scope)
+            n = max(1, int(math.ceil(length / CLOTHOID_STEP_M)))
+            ds = length / n
+            if k0 == 0.0 and k1 == 0.0:          # a straight segment is one polyline edge
+                s_m, t_m = s_m + length * math.cos(h), t_m + length * math.sin(h)
+                verts.append(Pose(s_m, t_m, h))
+                continue
+            for i in range(n):
+                kappa = k0 + (k1 - k0) * (i + 0.5) / n
+                h_mid = h + 0.5 * kappa * ds
+                s_m, t_m = s_m + ds * math.cos(h_mid), t_m + ds * math.sin(h_mid)
+                h += kappa * ds
+                verts.append(Pose(s_m, t_m, h))
         return verts
 
     def trajectory_ref(self, tref, scope, poses, road) -> list[Pose]:

@@ -174,3 +174,70 @@ def test_variation_order_and_values_load():
     for c in (v.combinations[0], v.combinations[-1]):
         sc = load_scenario(v.scenario_file, c)
         assert sc.lighting == ("day" if c["LightingConditions"] == "Sunny" else "night")
+
+
+# ------------------------------------------------------------------------------------------ clothoid splines
+CLOTHOID_VRU = '''<ClothoidSpline>
+          <ClothoidSplineSegment curvatureStart="0" curvatureEnd="0" length="${2*$VRU_latDist*-1}">
+            <PositionStart>
+              <LanePosition roadId="0" laneId="-1" s="$VRU_initS" offset="${$VRU_latDist*$trajectoryOrientation}">
+                <Orientation h="${$trajectoryOrientation*pi/2}" type="relative" />
+              </LanePosition>
+            </PositionStart>
+          </ClothoidSplineSegment>
+        </ClothoidSpline>'''
+
+
+def _with_vru_shape(ncap_copy, shape_xml: str) -> Path:
+    cat = ncap_copy.parent / "Catalogs" / "Trajectories" / "TrajectoryCatalog.xosc"
+    text = cat.read_text()
+    start = text.index("<Polyline>", text.index('name="VRU_CPx"'))
+    end = text.index("</Polyline>", start) + len("</Polyline>")
+    cat.write_text(text[:start] + shape_xml + text[end:])
+    return ncap_copy / "CPNA.xosc"
+
+
+def test_a_straight_clothoid_spline_is_the_polyline(ncap_copy):
+    poly = load_scenario(BASE / "CPNA.xosc").trajectories
+    clo = load_scenario(_with_vru_shape(ncap_copy, CLOTHOID_VRU)).trajectories
+    (name, p), = [(k, v) for k, v in poly.items()]
+    c = clo[name]
+    assert len(c) == 2                                             # a straight segment is one edge
+    for a, b in ((p[0], c[0]), (p[-1], c[-1])):
+        assert (a.s_m, a.t_m) == pytest.approx((b.s_m, b.t_m), abs=1e-9)
+        assert b.heading_rad == pytest.approx(a.heading_rad, abs=1e-12)
+    assert all(abs(v.s_m - p[0].s_m) < 1e-9 for v in c)             # it stays on the crossing line
+
+
+def test_a_constant_curvature_segment_is_an_arc(ncap_copy):
+    arc = CLOTHOID_VRU.replace('curvatureStart="0" curvatureEnd="0" length="${2*$VRU_latDist*-1}"',
+                               'curvatureStart="0.1" curvatureEnd="0.1" length="${pi*10/2}"')
+    c = load_scenario(_with_vru_shape(ncap_copy, arc)).trajectories
+    v = next(iter(c.values()))
+    (s0, t0, h0), (s1, t1, h1) = (v[0].s_m, v[0].t_m, v[0].heading_rad), (v[-1].s_m, v[-1].t_m, v[-1].heading_rad)
+    assert h1 - h0 == pytest.approx(math.pi / 2, abs=1e-9)          # a quarter turn of radius 10 m
+    ux, uy = math.cos(h0), math.sin(h0)                             # chord: 10 m ahead and 10 m to the left
+    dx, dy = s1 - s0, t1 - t0
+    assert dx * ux + dy * uy == pytest.approx(10.0, abs=1e-3)
+    assert -dx * uy + dy * ux == pytest.approx(10.0, abs=1e-3)
+
+
+def test_a_clothoid_without_a_start_or_with_times_is_refused(ncap_copy):
+    no_start = CLOTHOID_VRU[:CLOTHOID_VRU.index("<PositionStart>")] + CLOTHOID_VRU[
+        CLOTHOID_VRU.index("</PositionStart>") + len("</PositionStart>"):]
+    with pytest.raises(ScenarioError, match="needs a PositionStart"):
+        load_scenario(_with_vru_shape(ncap_copy, no_start))
+
+
+def test_no_aeb_impact_on_a_clothoid_trajectory(ncap_copy):
+    from twin.scenarios.ncap.runner import run_concrete
+    m = run_concrete(_with_vru_shape(ncap_copy, CLOTHOID_VRU), {"Ego_speed_kph": 40, "ImpactLocation": 25},
+                     aeb=False)
+    assert m["collision"] and abs(m["impact_location_error_m"]) <= 0.1
+
+
+def test_a_curved_pedestrian_path_is_refused_by_the_runner(ncap_copy):
+    from twin.scenarios.ncap.runner import run_concrete
+    arc = CLOTHOID_VRU.replace('curvatureStart="0" curvatureEnd="0"', 'curvatureStart="0.05" curvatureEnd="0"')
+    with pytest.raises(ScenarioError, match="one straight segment"):
+        run_concrete(_with_vru_shape(ncap_copy, arc), {"Ego_speed_kph": 20}, aeb=False)
