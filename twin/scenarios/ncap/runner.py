@@ -476,10 +476,16 @@ class NcapTask(Task):
             travelled = state.chassis_x_m - self.x0_m
             seen = False
             if self.camera is not None:
-                # the frame's tracks → the predictor at the frame's time; delivered a latency later
+                # the frame's tracks → the predictor at the frame's time; delivered a latency later. While
+                # braking a camera conflict only brings the held one nearer: a track born mid-stop (the
+                # pedestrian re-acquired beside the path, its velocity still uncertain) must not let go
                 m, travel_then, seen = self.camera.poll(time_s, travelled)
                 if seen:
-                    self.last_conflict = (m.stamp_s, m.distance_m, travel_then)
+                    fresh = (m.stamp_s, m.distance_m, travel_then)
+                    held = self.last_conflict
+                    if (self.node.onset_s is None or held is None
+                            or m.distance_m - (travelled - travel_then) < held[1] - (travelled - held[2])):
+                        self.last_conflict = fresh
             else:
                 conflict = None
                 if rel is not None:
