@@ -59,7 +59,10 @@ class NcapCamera:
         cfg = replace(aeb_config, front_from_mount_m=bumper_x_car - self.loop.mount_x_m,
                       centre_y_from_mount_m=-self.loop.mount_y_m)
         self.predictor = PathConflictPredictor(cfg)
-        self.loop.sensor.predictor = self.predictor  # CameraLoop(predictor=…) needs the mount, known only now
+        # the camera mount is known only once the loop has built its camera: swap the range source's predictor
+        # (its corridor default is the paper's side-standing pedestrian) for the runner's. Conflict distances
+        # are then from the camera mount; on the MKZ it is the runner's mount site (0.30 m, −1.40 m) to 0.1 mm
+        self.loop.sensor.predictor = self.predictor
         self.travel_at: dict[float, float] = {}
         """Ego travel (m) at each frame's time, by the frame's stamp."""
 
