@@ -100,6 +100,10 @@ class StreetSpec:
         Height of the lamp heads, m ([5, 12]).
     max_street_lights : int
         Spot lights under the lamps nearest ahead of the car at dusk and night ([0, 4]).
+    lamp_s_m : tuple of float
+        Road positions (arc length from the road's start, m) of the street lights, on every side of
+        ``lamp_sides``, instead of one every ``lamp_spacing_m`` (a test road's lamps as its file gives them);
+        empty: the spacing rule.
     """
 
     enabled: bool = True
@@ -112,6 +116,7 @@ class StreetSpec:
     lamp_sides: Literal["both", "right", "left"] = "both"
     lamp_height_m: float = 8.0
     max_street_lights: int = MAX_STREET_LIGHTS
+    lamp_s_m: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -132,6 +137,9 @@ class StreetSpec:
             if not ok or not (lo <= v[0] <= v[1] <= hi):
                 raise ValueError(f"street {name}={v!r}: allowed a (min, max) tuple with "
                                  f"{lo:g} ≤ min ≤ max ≤ {hi:g} m")
+        if any(isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s) or s < 0.0
+               for s in self.lamp_s_m):
+            raise ValueError(f"street lamp_s_m={self.lamp_s_m!r}: allowed finite road positions ≥ 0 m")
         if self.lamp_sides not in ("both", "right", "left"):
             raise ValueError(f"street lamp_sides={self.lamp_sides!r}: allowed 'both', 'right', 'left'")
 
@@ -296,7 +304,9 @@ def _place_lamps(p: _Placer, spec: StreetSpec) -> list[Lamp]:
         phase = 3.0 + (0.5 * spec.lamp_spacing_m if side == "left" and spec.lamp_sides == "both" else 0.0)
         sign, toward = p.sign[side], -p.sign[side]
         reach = max(0.45, road.sidewalk_width_m + pole_from_back - LAMP_HEAD_INSET_M)
-        for s in np.arange(phase, road.length_m - 1.0, spec.lamp_spacing_m):
+        positions = ([s for s in spec.lamp_s_m if s < road.length_m - 1.0] if spec.lamp_s_m
+                     else np.arange(phase, road.length_m - 1.0, spec.lamp_spacing_m))
+        for s in positions:
             s = float(s)
             it = p.item("lamp", side, s, LAMP_POLE_OFFSET_M, (0.16, 0.16), spec.lamp_height_m, reach_m=reach)
             head_lat = p.back[side] + sign * pole_from_back + toward * (reach - 0.05)

@@ -295,3 +295,15 @@ def test_street_lights_light_the_road_at_night():
             cam.close()
         means.append(float(rgb[95:140, 60:260].mean()))
     assert means[1] > means[0] + 3.0, means
+
+
+def test_lamps_at_given_road_positions():
+    from twin.scene.road import RoadSpec
+    from twin.scene.street import StreetSpec, street_layout
+    road = RoadSpec(length_m=200.0)
+    lay = street_layout(road, StreetSpec(density=0.0, lamp_sides="right", lamp_s_m=(52.7, 77.7, 102.7, 250.0),
+                                         lamp_height_m=5.0))
+    assert [round(lp.s_m, 3) for lp in lay.lamps] == [52.7, 77.7, 102.7]     # beyond the road's end: dropped
+    assert {lp.side for lp in lay.lamps} == {"right"} and all(lp.head_xyz[2] == 5.0 for lp in lay.lamps)
+    with pytest.raises(ValueError, match="lamp_s_m"):
+        StreetSpec(lamp_s_m=(float("nan"),))

@@ -215,8 +215,14 @@ def twin_config(plan: Plan):
     road = RoadSpec(length_m=float(min(4000.0, max(150.0, far + 150.0))), start_x_m=-50.0, lane_width_m=3.5)
     kind = "child" if plan.ped_height_m < 1.5 else "adult"
     props = tuple(PropSpec(k, x, y, h) for k, x, y, h, _, _ in plan.props)
-    lit = bool(plan.scenario.road.lit_lamps)
-    street = StreetSpec(enabled=lit, density=0.0, lamp_sides="right") if lit else StreetSpec(enabled=False)
+    street = StreetSpec(enabled=False)
+    lamps = plan.scenario.road.lit_lamps
+    if lamps:   # the file's lit lamps at their road positions, side and height (beside the twin's sidewalk)
+        sides = {"right" if lp.t_m < 0.0 else "left" for lp in lamps}
+        s_twin = sorted({round(plan.world(lp.s_m, lp.t_m)[0] - road.start_x_m, 3) for lp in lamps})
+        height = min(12.0, max(5.0, float(np.median([lp.height_m for lp in lamps]))))
+        street = StreetSpec(enabled=True, density=0.0, lamp_sides=sides.pop() if len(sides) == 1 else "both",
+                            lamp_s_m=tuple(s for s in s_twin if s >= 0.0), lamp_height_m=height)
     scene = SceneSpec(road=road, pedestrians=(PedestrianSpec(plan.motion, kind=kind),), props=props,
                       lighting=plan.scenario.lighting, timestep_s=TIMESTEP_S, street=street)
     return TwinConfig(scene=scene)
