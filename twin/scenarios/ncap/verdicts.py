@@ -67,9 +67,11 @@ FMVSS127_CONDITIONS = {
 # UN R152 01 series (AEBS for M1 and N1), car-to-pedestrian scenario: para 5.2.2.4, maximum relative
 # impact speed for M1 (laden and unladen alike), test of para 6.6: a pedestrian target crossing at
 # 5 km/h perpendicular to the path, struck at 50 % of the vehicle width, subject speed 20-60 km/h,
-# daylight (para 6.1, ambient illuminance of at least 1000 lux). Values as in the two-step proposal
-# ECE/TRANS/WP.29/GRVA/2019/5 (step two, adopted as the 01 series); between listed speeds the limit
-# is interpolated linearly (our convention).
+# daylight (para 6.1, ambient illuminance of at least 1000 lux). The 01 series (proposal
+# ECE/TRANS/WP.29/GRVA/2019/16 as amended by GRVA-04-10, adopted as ECE/TRANS/WP.29/2020/10) requires for
+# the car-to-pedestrian scenario the same maximum impact speeds as for car-to-car (GRVA-04-10's stated aim);
+# the values below are the M1 car-to-car ones as the implementer knew them, not checked against the adopted
+# text here. Between listed speeds the limit is interpolated linearly (our convention).
 R152_M1_PEDESTRIAN_MAX_IMPACT_KPH = (
     (20.0, 0.0), (25.0, 0.0), (30.0, 0.0), (35.0, 0.0), (40.0, 0.0),
     (42.0, 10.0), (45.0, 15.0), (50.0, 25.0), (55.0, 30.0), (60.0, 35.0),
