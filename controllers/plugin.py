@@ -21,7 +21,7 @@ import importlib
 import math
 from typing import Callable, Optional
 
-from controllers.dbw import CmdType, DbwCommand
+from controllers.dbw import BRAKE_PEDAL_RANGE, CmdType, DbwCommand
 from controllers.longitudinal import LongitudinalConfig, LongitudinalOutput, LongitudinalPD
 
 
@@ -50,7 +50,7 @@ def load_factory(spec: str) -> Callable:
 
 def _braking(cmd: DbwCommand) -> bool:
     b = cmd.brake
-    return b.cmd_type != CmdType.NONE and b.value > (0.15 if b.cmd_type == CmdType.PEDAL else 0.0)
+    return b.cmd_type != CmdType.NONE and b.value > (BRAKE_PEDAL_RANGE[0] if b.cmd_type == CmdType.PEDAL else 0.0)
 
 
 class _CommandController:

@@ -63,10 +63,13 @@ class CameraLoop:
         Write an annotated MP4 here.
     ground_truth : bool
         Render the segmentation each frame to score detections (off for benchmarks).
+    predictor_for : callable, optional
+        ``predictor_for(mount_x_m, mount_y_m) -> PathConflictPredictor`` for the camera mount (car frame, m):
+        the AEB predictor of the range source (default: the one of ``params``' corridor).
     """
 
     def __init__(self, twin, ped_x_m: float, seed: int, params: CameraRangeParams, tracker: bool = True,
-                 models=None, video_path: Path | None = None, ground_truth: bool = True) -> None:
+                 models=None, video_path: Path | None = None, ground_truth: bool = True, predictor_for=None) -> None:
         self.twin, self.ped_x_m, self.ground_truth = twin, float(ped_x_m), ground_truth
         rig = twin.config.scene.camera
         self.cam = Camera(twin.model, twin.data, rig.width_px, rig.height_px, twin.pedestrians.geom_owner)
@@ -94,7 +97,8 @@ class CameraLoop:
                                            (rig.width_px, rig.height_px))
         self.sensor = CameraRange(self.pipeline, render=self._render, pose=self._pose, mount_x_m=self.mount_x_m,
                                   params=params, on_frame=self._on_frame, mount_y_m=self.mount_y_m,
-                                  yaw_rate=lambda: twin.yaw_rate_rad_s, curvature=self._curvature)
+                                  yaw_rate=lambda: twin.yaw_rate_rad_s, curvature=self._curvature,
+                                  predictor=predictor_for(self.mount_x_m, self.mount_y_m) if predictor_for else None)
 
     def _curvature(self):
         """The lane's curvature for the AEB course (1/m), or None without a lane estimate."""

@@ -106,7 +106,8 @@ class CameraRange:
     ``mount_y_m`` the sensor mount in the car frame (distances are measured from it; the MKZ's is 1.40 m
     right of the centre line); ``on_frame(record)``, if given, is called after each frame (video, ground
     truth); ``yaw_rate()``, if given, the car's yaw rate now (rad/s; else 0); ``curvature()``, if given,
-    the lane's curvature now (1/m, or None when unknown) for the car's course.
+    the lane's curvature now (1/m, or None when unknown) for the car's course; ``predictor``, if given, the
+    path-conflict predictor to use (distances from this mount) instead of the one of ``params``' corridor.
     """
 
     pipeline: PerceptionPipeline
@@ -118,13 +119,15 @@ class CameraRange:
     mount_y_m: float = -1.40
     yaw_rate: object = None
     curvature: object = None
+    predictor: Optional[PathConflictPredictor] = None
     frames: list[FrameRecord] = field(default_factory=list, init=False)
     _next_frame_s: float = field(default=0.0, init=False)
     _in_flight: deque = field(default_factory=deque, init=False)
     _latest: Optional[RangeMeasurement] = field(default=None, init=False)
-    predictor: PathConflictPredictor = field(init=False)
 
     def __post_init__(self) -> None:
+        if self.predictor is not None:
+            return
         p = self.params
         self.predictor = PathConflictPredictor(aeb_config_for_corridor(
             p.car_half_width_m, p.corridor_half_width_m, p.front_x_m, self.mount_x_m, self.mount_y_m,

@@ -54,15 +54,17 @@ class NcapCamera:
         self.latency_s = CAMERA_LATENCY_S
         params = CameraRangeParams(rate_hz=CAMERA_HZ, latency="fixed", fixed_latency_s=CAMERA_LATENCY_S,
                                    car_half_width_m=aeb_config.car_half_width_m)
-        self.loop = CameraLoop(twin, ped_x_m, seed, params, tracker=True, ground_truth=ground_truth)
         bumper_x_car = aeb_config.front_from_mount_m + self._site_mount_x_car()
-        cfg = replace(aeb_config, front_from_mount_m=bumper_x_car - self.loop.mount_x_m,
-                      centre_y_from_mount_m=-self.loop.mount_y_m)
-        self.predictor = PathConflictPredictor(cfg)
-        # the camera mount is known only once the loop has built its camera: swap the range source's predictor
-        # (its corridor default is the paper's side-standing pedestrian) for the runner's. Conflict distances
-        # are then from the camera mount; on the MKZ it is the runner's mount site (0.30 m, −1.40 m) to 0.1 mm
-        self.loop.sensor.predictor = self.predictor
+
+        def predictor_for(mount_x_m: float, mount_y_m: float) -> PathConflictPredictor:
+            # the runner's swept path, re-based to the camera mount (on the MKZ the runner's mount site,
+            # (0.30 m, −1.40 m), to 0.1 mm), instead of the camera range source's side-standing corridor
+            self.predictor = PathConflictPredictor(replace(
+                aeb_config, front_from_mount_m=bumper_x_car - mount_x_m, centre_y_from_mount_m=-mount_y_m))
+            return self.predictor
+
+        self.loop = CameraLoop(twin, ped_x_m, seed, params, tracker=True, ground_truth=ground_truth,
+                               predictor_for=predictor_for)
         self.travel_at: dict[float, float] = {}
         """Ego travel (m) at each frame's time, by the frame's stamp."""
 

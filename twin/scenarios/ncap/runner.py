@@ -35,10 +35,12 @@ from typing import Optional
 import numpy as np
 
 from controllers.aeb import PedestrianEstimate
+from controllers.dbw import CmdType
 from controllers.longitudinal import RangeMeasurement
 from twin.loop import STOPPED_SPEED_MPS, Rates, Task, run_loop
+from twin.scenarios.braking import footprints_overlap
 from twin.scenarios.ncap.errors import ScenarioError
-from twin.scenarios.ncap.xosc import Condition, Pose, Scenario, Trigger, load_scenario
+from twin.scenarios.ncap.xosc import Condition, Scenario, Trigger, load_scenario
 from twin.scene.pedestrian import Motion
 from twin.vehicle.state import VehicleState
 
@@ -139,11 +141,9 @@ def make_plan(sc: Scenario) -> Plan:
                 sy = a.sync
                 if sy["master"] != "Ego":
                     raise ScenarioError("SynchronizeAction master must be the Ego", sc.path)
-                traj = sc.trajectories.get(sc.pedestrian) or sy["trajectory"]
                 p0, p1 = sy["trajectory"][0], sy["trajectory"][-1]
                 if len(sy["trajectory"]) != 2:
                     raise ScenarioError("the pedestrian's trajectory must be one straight segment", sc.path)
-                del traj
                 t_master = (sy["master_s_m"] - sc.ego_start.s_m) / v
                 vf, d_ss, s_target = sy["final_speed_mps"], sy["steady_distance_m"], sy["target_s_m"]
                 d_acc = s_target - d_ss
@@ -419,7 +419,6 @@ class NcapTask(Task):
         else:
             self.standstill_since = None
         if not self.collision:
-            from twin.scenarios.braking import footprints_overlap
             plan = self.plan
             yaw = state.yaw_rad
             off = self.twin.body_centre_offset_m
@@ -428,8 +427,6 @@ class NcapTask(Task):
                 self.collision, self.contact_time_s, self.impact_speed_mps = True, time_s, abs(self.speed_mps)
                 self.impact = self._impact_point(time_s, state)
         self.prev = (time_s, state.bumper_x_m, state.chassis_y_m)
-        if time_s == 0.0 or int(round(time_s / CONTROL_PERIOD_S * 1e6)) % 1_000_000 == 0:
-            self.twin.pedestrians.update(time_s)
 
     def _impact_point(self, time_s: float, state: VehicleState):
         """(time, impact location %) where the bumper crossed the pedestrian's near face (interpolated)."""
@@ -450,7 +447,9 @@ class NcapTask(Task):
         return t_hit, pct
 
     def act(self, time_s: float, state: VehicleState) -> None:
-        """Storyboard events (variables, lights), the AEB's conflict → range → command."""
+        """Storyboard events (variables, lights), the AEB's conflict → range → command; the pedestrian's mocap
+        bodies follow its motion at this (control) rate."""
+        self.twin.pedestrians.update(time_s)
         sc = self.plan.scenario
         for i, ev in enumerate(sc.events):
             if ev.name in self.fired or all(a.kind in ("synchronize", "speed") for a in ev.actions):
@@ -469,10 +468,9 @@ class NcapTask(Task):
         meas = None
         if self.aeb:
             px, py, vx, vy, _ = self.ped
-            mount = self.twin.mount_pos()
             yaw = state.yaw_rad
             c, s = math.cos(yaw), math.sin(yaw)
-            dx, dy = px - float(mount[0]), py - float(mount[1])
+            dx, dy = px - state.mount_x_m, py - state.mount_y_m
             rel = (c * dx + s * dy, -s * dx + c * dy, c * vx + s * vy, -s * vx + c * vy)
             var = 0.0
             if self.noisy is not None:
@@ -507,7 +505,6 @@ class NcapTask(Task):
                 self.conflict_m = d - (travelled - trav0)
                 meas = RangeMeasurement(self.conflict_m, time_s)
         cmd = self.node.update(time_s, self.speed_mps, meas)
-        from controllers.dbw import CmdType
         self.brake_pedal = cmd.brake.value if cmd.brake.cmd_type == CmdType.PEDAL else 0.0
         self.twin.command(cmd)
 

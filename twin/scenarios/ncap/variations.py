@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from twin.scenarios.ncap.errors import ScenarioError, at
+from twin.scenarios.ncap.errors import at
 from twin.scenarios.ncap.xosc import _child, _kids, _one, parse_root
 
 RANGE_TOLERANCE = 1e-9

@@ -12,9 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from lxml import etree
-
-from twin.scenarios.ncap.errors import ScenarioError, at
+from twin.scenarios.ncap.errors import ScenarioError, at, read_xml_root
 
 MARK_TYPES = ("none", "solid", "broken")
 """Road mark types read."""
@@ -125,12 +123,7 @@ def read_xodr(path: Path) -> RoadLayout:
         A missing file, or anything outside the straight-road subset.
     """
     path = Path(path)
-    try:
-        root = etree.parse(str(path)).getroot()
-    except (OSError, etree.XMLSyntaxError) as err:
-        raise ScenarioError(f"cannot read the OpenDRIVE file: {err}", path) from None
-    if root.tag != "OpenDRIVE":
-        raise at(root, f"root element <{root.tag}> is not <OpenDRIVE>")
+    root = read_xml_root(path, "OpenDRIVE", "OpenDRIVE")
     roads = [c for c in _kids(root, "header", "road") if c.tag == "road"]
     if len(roads) != 1 or roads[0].get("id") != "0":
         raise at(root, "exactly one road with id 0 is supported (the straight test road)")

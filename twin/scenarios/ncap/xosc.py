@@ -25,13 +25,13 @@ a pedestrian's is the centre of its bounding box.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Optional
 
 from lxml import etree
 
-from twin.scenarios.ncap.errors import ScenarioError, at
+from twin.scenarios.ncap.errors import ScenarioError, at, read_xml_root
 from twin.scenarios.ncap.expr import ExpressionError, resolve
 from twin.scenarios.ncap.xodr import RoadLayout, read_xodr
 
@@ -659,12 +659,7 @@ def _variables(el, path: Path) -> dict:
 def parse_root(path: Path):
     """The root element of an OpenSCENARIO file (a :class:`ScenarioError` when it is not one)."""
     path = Path(path)
-    try:
-        root = etree.parse(str(path)).getroot()
-    except (OSError, etree.XMLSyntaxError) as err:
-        raise ScenarioError(f"cannot read XML: {err}", path) from None
-    if root.tag != "OpenSCENARIO":
-        raise at(root, f"root element <{root.tag}> is not <OpenSCENARIO>")
+    root = read_xml_root(path, "OpenSCENARIO", "OpenSCENARIO")
     header = root.find("FileHeader")
     if header is None or (header.get("revMajor"), header.get("revMinor")) not in (("1", "3"), ("1", "2")):
         raise at(root if header is None else header, "an OpenSCENARIO 1.3 FileHeader (revMajor 1, revMinor 3) is needed")
