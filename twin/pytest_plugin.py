@@ -3,7 +3,8 @@
 Fixtures
 --------
 ``twin_scenario``
-    A callable ``twin_scenario(path, perception=None, aeb=True, seed=0, **params) -> ScenarioResult``:
+    A callable ``twin_scenario(path, perception=None, aeb=True, seed=0, detector=None, detector_class=None,
+    box3d=None, **params) -> ScenarioResult``:
     one concrete run of an OpenSCENARIO file (or a one-combination variation file) with the parameters
     given as keywords, e.g. ``twin_scenario("assets/ncap/…/CPNA.xosc", Ego_speed_kph=40)``. Relative
     paths resolve against the test's own folder first, then the pytest root.
@@ -19,6 +20,9 @@ Marker
 Option
 ------
 ``--twin-perception truth|noisy|camera`` sets the default perception of ``twin_scenario`` (default: truth).
+``--twin-detector PATH|coco-ssdlite``, ``--twin-detector-class NAME|INDEX`` and ``--twin-box3d PATH`` set the
+camera's default models (as ``twin scenario run --detector/--detector-class/--box3d``; default: the shipped
+ones); a bad file fails the run with a :class:`~twin.sensors.models.ModelOptionError` naming the option.
 
 Loading the plugin imports nothing of the simulator; the first run does.
 """
@@ -62,6 +66,12 @@ def pytest_addoption(parser) -> None:  # noqa: D103 - pytest hook
     group = parser.getgroup("twin", "MKZ twin scenario runs")
     group.addoption("--twin-perception", default="truth", choices=PERCEPTIONS,
                     help="default perception of the twin_scenario fixture (truth, noisy or camera)")
+    group.addoption("--twin-detector", default=None, metavar="PATH|coco-ssdlite",
+                    help="the camera's detector in twin_scenario runs (default: the shipped one)")
+    group.addoption("--twin-detector-class", default=None, metavar="NAME|INDEX",
+                    help="the detector's pedestrian class in twin_scenario runs (default: person)")
+    group.addoption("--twin-box3d", default=None, metavar="PATH",
+                    help="the camera's 3D-box network in twin_scenario runs (default: the shipped one)")
 
 
 def pytest_configure(config) -> None:  # noqa: D103 - pytest hook
@@ -114,11 +124,17 @@ def twin_scenario(request):
     root = request.config.rootpath
     default_perception = request.config.getoption("--twin-perception")
 
-    def run(path, perception: Optional[str] = None, aeb: bool = True, seed: int = 0,
-            **params) -> ScenarioResult:
+    def run(path, perception: Optional[str] = None, aeb: bool = True, seed: int = 0, detector: Optional[str] = None,
+            detector_class=None, box3d: Optional[str] = None, **params) -> ScenarioResult:
         from twin.scenarios.ncap.runner import run_concrete, verdict_of
+        from twin.sensors.models import ModelChoice
+        choice = ModelChoice(detector or request.config.getoption("--twin-detector"),
+                             detector_class if detector_class is not None
+                             else request.config.getoption("--twin-detector-class"),
+                             box3d or request.config.getoption("--twin-box3d"))
         metrics = run_concrete(_resolve(path, base, root), params or None,
-                               perception=perception or default_perception, aeb=aeb, seed=seed)
+                               perception=perception or default_perception, aeb=aeb, seed=seed,
+                               models=None if choice.is_default else choice)
         return ScenarioResult(metrics, verdict_of(metrics))
 
     return run

@@ -29,11 +29,14 @@ def _stage_seconds(run) -> dict:
             "other_s": max(0.0, st["sensor_s"] - render - perception)}
 
 
-def bench_loop(rates_hz=(10.0, 15.0)) -> dict:
-    """Run the paper scenario once per camera rate (plus the exact-ranging baseline); JSON-ready report."""
+def bench_loop(rates_hz=(10.0, 15.0), models=None) -> dict:
+    """Run the paper scenario once per camera rate (plus the exact-ranging baseline); JSON-ready report.
+
+    ``models``: a :class:`~twin.sensors.models.ModelChoice` (or its dict) for the camera; default the shipped ones.
+    """
     from twin.scenarios.braking import BrakeScenario, run_brake
-    from twin.sensors.perception import make_box3d, make_detector
-    models = (make_detector(), make_box3d())
+    from twin.sensors.models import ModelChoice, load_models, models_record
+    models = load_models(ModelChoice.from_dict(models))
     base = run_brake(BrakeScenario())
     base_rtf = base.trace[-1, 0] / base.wall_time_s
     runs = {}
@@ -57,7 +60,7 @@ def bench_loop(rates_hz=(10.0, 15.0)) -> dict:
     return {
         "runs": runs, "baseline_truth_ranging": {"real_time_factor": base_rtf, "wall_time_s": base.wall_time_s},
         "camera_over_truth_wall_ratio": {k: v["wall_time_s"] / base.wall_time_s for k, v in runs.items()},
-        "targets": LOOP_TARGETS, "gpu": gpu,
+        "targets": LOOP_TARGETS, "gpu": gpu, "models": models_record(*models),
         "meets_targets": None if rtf10 is None else bool(rtf10 >= LOOP_TARGETS["real_time_factor_10hz_cpu"]),
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__,
                     "mujoco_gl": os.environ.get("MUJOCO_GL")},

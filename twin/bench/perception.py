@@ -46,18 +46,37 @@ def _median(xs) -> float:
 
 
 def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weights: Path | None = None,
-                     box3d_weights: Path | None = None, warmup: int = 3) -> dict:
-    """Time every stage on ``frames`` frames; returns the JSON-ready report."""
-    from twin.sensors.perception import DEFAULT_DETECTOR, DEFAULT_IMGSZ, make_box3d, make_detector, make_pipeline
+                     box3d_weights: Path | None = None, warmup: int = 3, models=None) -> dict:
+    """Time every stage on ``frames`` frames; returns the JSON-ready report.
+
+    ``models`` (a :class:`~twin.sensors.models.ModelChoice` or its dict) picks the detector and 3D-box network
+    (``--detector``, ``--detector-class``, ``--box3d``); ``detector_weights`` / ``box3d_weights`` are the older
+    way to name files. An ultralytics-family detector is also timed on onnxruntime (the backend comparison);
+    other families report the pipeline alone.
+    """
+    from twin.sensors.models import ModelChoice, load_models, models_record
+    from twin.sensors.perception import DEFAULT_IMGSZ, make_detector, make_pipeline
+    choice = ModelChoice.from_dict(models)
+    if detector_weights is not None or box3d_weights is not None:
+        choice = ModelChoice(str(detector_weights) if detector_weights is not None else choice.detector,
+                             choice.detector_class, str(box3d_weights) if box3d_weights is not None else choice.box3d)
     imgsz = imgsz or DEFAULT_IMGSZ
     images, camera = _render_frames(frames)
-    ultra = make_detector(detector_weights, backend="ultralytics", imgsz=imgsz)
-    onnx = make_detector(detector_weights, backend="onnx", imgsz=imgsz)
-    box3d = make_box3d(box3d_weights)
+    det, box3d = load_models(choice)
+    info = getattr(det, "info", None)
+    compare = info is not None and info.family == "ultralytics" and choice.detector_class is None
+    onnx = None
+    ultra = det
+    if compare:
+        path = None if choice.detector is None else Path(choice.detector)
+        ultra = make_detector(path, backend="ultralytics", imgsz=imgsz)
+        onnx = make_detector(path, backend="onnx", imgsz=imgsz)
+        ultra.info = info
     pipe = make_pipeline(camera, detector=ultra, box3d=box3d)
     for img in images[:warmup]:
         pipe.process(img, 0.0)
-        onnx.detect(img)
+        if onnx is not None:
+            onnx.detect(img)
     pipe.reset()
     stage = {k: [] for k in ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms", "total_ms")}
     raw_ms, onnx_ms, box_diffs, count_mismatch = [], [], [], 0
@@ -66,6 +85,8 @@ def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weight
         for key, v in res.timings_ms.items():
             stage[key].append(v)
         stage["total_ms"].append(res.total_ms)
+        if onnx is None:
+            continue
         t0 = time.perf_counter()
         a = ultra.detect(img)
         raw_ms.append(1e3 * (time.perf_counter() - t0))
@@ -77,6 +98,7 @@ def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weight
         for box_a in a:
             if b:
                 box_diffs.append(min(float(np.abs(box_a.xyxy - box_b.xyxy).max()) for box_b in b))
+    record = models_record(ultra, box3d)
     medians = {k: _median(v) for k, v in stage.items()}
     p90 = {k: float(np.percentile(v, 90)) for k, v in stage.items()}
     import onnxruntime
@@ -84,13 +106,14 @@ def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weight
     import ultralytics
     return {
         "frames": frames, "imgsz": imgsz, "frame_size_px": [camera.width_px, camera.height_px],
-        "detector_weights": str(detector_weights or DEFAULT_DETECTOR),
+        "detector_weights": (record["detector"] or {}).get("path", choice.detector),
+        "models": record,
         "median_ms": medians, "p90_ms": p90,
-        "baseline_ultralytics_predict_ms": _median(raw_ms),
-        "onnx_detect_ms": _median(onnx_ms),
-        "onnx_over_ultralytics_ratio": _median(onnx_ms) / _median(raw_ms),
-        "pipeline_over_raw_predict_ratio": medians["total_ms"] / _median(raw_ms),
-        "backend_agreement": {"frames_with_different_box_count": count_mismatch,
+        "baseline_ultralytics_predict_ms": _median(raw_ms) if raw_ms else None,
+        "onnx_detect_ms": _median(onnx_ms) if onnx_ms else None,
+        "onnx_over_ultralytics_ratio": _median(onnx_ms) / _median(raw_ms) if raw_ms else None,
+        "pipeline_over_raw_predict_ratio": medians["total_ms"] / _median(raw_ms) if raw_ms else None,
+        "backend_agreement": {"frames_with_different_box_count": count_mismatch if raw_ms else None,
                               "max_box_difference_px": max(box_diffs) if box_diffs else None},
         "targets": PERCEPTION_TARGETS,
         "meets_targets": bool(medians["total_ms"] <= PERCEPTION_TARGETS["total_ms"]),

@@ -5,7 +5,8 @@ from pathlib import Path
 
 import click
 
-from twin.cli.options import Bounded, InputPath, bus_options, imgsz_option, out_file_option
+from twin.cli.options import (Bounded, InputPath, bus_options, camera_models, imgsz_option, model_choice, model_options,
+                              out_file_option)
 
 CAN_TARGET_MS = 20.0
 """The DBW command period, ms (50 Hz)."""
@@ -76,33 +77,37 @@ def skin(out: Path, frames: int, repeats: int) -> None:
 @out_file_option()
 @click.option("--frames", type=Bounded(5, 10_000, integer=True), default=40, show_default=True,
               help="Frames timed (paper static scene, rendered before timing).")
-@imgsz_option("Detector input size, px (multiple of 32; default 416).")
-@click.option("--detector", type=InputPath(suffixes=(".pt",)), default=None,
-              help="Detector .pt weights (default: shipped).")
-def perception(out: Path, frames: int, imgsz: int | None, detector: Path | None) -> None:
-    """Per-frame latency of detector, 3D box and tracker; ONNX backend vs ultralytics predict."""
+@imgsz_option("Detector input size of an ultralytics .pt, px (multiple of 32; default 416).")
+@model_options()
+def perception(out: Path, frames: int, imgsz: int | None, **model_opts) -> None:
+    """Per-frame latency of detector, 3D box and tracker; ONNX backend vs ultralytics predict (ultralytics-family
+    detectors)."""
     from twin.bench.perception import bench_perception
+    camera_models(model_opts)         # a bad weights file is refused before any frame is rendered
     try:
-        result = bench_perception(frames=frames, imgsz=imgsz, detector_weights=detector)
+        result = bench_perception(frames=frames, imgsz=imgsz, models=model_choice(model_opts))
     except _weights_error() as err:
         raise click.ClickException(str(err)) from None
     _write(out, result)
     m = result["median_ms"]
+    backends = (f"; ONNX {result['onnx_detect_ms']:.1f} ms vs ultralytics predict "
+                f"{result['baseline_ultralytics_predict_ms']:.1f} ms" if result["onnx_detect_ms"] is not None else "")
     click.echo(f"per frame (median): detector {m['detector_ms']:.1f} ms, 3D {m['box3d_ms']:.1f} ms, ranging "
                f"{m['ranging_ms']:.2f} ms, tracker {m['tracker_ms']:.2f} ms, total {m['total_ms']:.1f} ms "
-               f"(target ≤ {result['targets']['total_ms']:.0f}); ONNX {result['onnx_detect_ms']:.1f} ms vs "
-               f"ultralytics predict {result['baseline_ultralytics_predict_ms']:.1f} ms; written {out}")
+               f"(target ≤ {result['targets']['total_ms']:.0f}){backends}; written {out}")
 
 
 @bench.command("loop")
 @out_file_option()
 @click.option("--camera-hz", "rates", type=Bounded(1, 60, "Hz"), multiple=True,
               help="Camera rate(s) to run (repeat the option). Default: 10 and 15 Hz.")
-def loop(out: Path, rates: tuple) -> None:
+@model_options()
+def loop(out: Path, rates: tuple, **model_opts) -> None:
     """Real-time factor of the camera-in-the-loop paper run, with a per-stage time breakdown."""
     from twin.bench.loop import bench_loop
+    camera_models(model_opts)         # a bad weights file is refused before the runs
     try:
-        result = bench_loop(tuple(dict.fromkeys(rates)) or (10.0, 15.0))
+        result = bench_loop(tuple(dict.fromkeys(rates)) or (10.0, 15.0), models=model_choice(model_opts))
     except _weights_error() as err:
         raise click.ClickException(str(err)) from None
     _write(out, result)

@@ -6,7 +6,7 @@ from pathlib import Path
 import click
 
 from twin.cli.options import (brake_scenario, brake_scenario_options, camera_models, log_options, log_settings,
-                              out_dir_option)
+                              model_options, out_dir_option, refuse_models_unless)
 
 PLOTS = ("summary.png", "distance.png", "speed.png", "brake.png")
 CAMERA_FILES = ("video.mp4", "perception.csv", "timing.json")
@@ -20,13 +20,15 @@ def written_files(out: Path, names) -> list[str]:
 
 @click.command("brake")
 @brake_scenario_options
+@model_options("With --perception camera: ")
 @log_options()
 @out_dir_option("Output folder (replaced atomically when the run completes).", default="runs/brake")
 def brake(out: Path, **options) -> None:
     """One pedestrian braking run; writes metrics.json, trace.csv and plots to --out."""
     cfg = brake_scenario(options)
     log = log_settings(options)
-    models = camera_models() if cfg.perception == "camera" else None
+    refuse_models_unless(options, cfg.perception == "camera", "apply to --perception camera only")
+    models = camera_models(options) if cfg.perception == "camera" else None
     from twin.scenarios.outputs import run_and_write
     metrics = run_and_write(cfg, out, plots=not options["no_plots"], video=not options["no_video"], models=models,
                             **({"log": log} if log.active else {}))

@@ -7,8 +7,8 @@ import click
 
 from twin.cli.options import (LOG_SUFFIXES, SURFACES, Bounded, InputPath, OverrideSpec, brake_scenario,
                               brake_scenario_options, bus_options, camera_models, camera_pose_options, check_dir,
-                              config_errors, given, log_options, log_settings, out_dir_option, refuse,
-                              typed_option)
+                              config_errors, given, log_options, log_settings, model_choice, model_options,
+                              out_dir_option, refuse, refuse_models_unless, typed_option)
 
 MIRROR_ONLY = ("pedestrian_distance", "perception", "seed", "pedestrian_in_path", "surface", "max_time",
                "camera_hz", "latency", "fixed_latency", "no_video", "no_plots", "realtime")
@@ -61,6 +61,7 @@ def _open_bus(can_interface: str, can_channel: str, bitrate: int, dry_run: bool 
 @click.option("--perception-deadline", type=Bounded(0.05, 5.0, "s"), default=0.5, show_default=True,
               help="vehicle: longest time without a processed frame before the bridge fails safe, s.")
 @brake_scenario_options
+@model_options("mirror with --perception camera, vehicle: ")
 @log_options(realtime=False)
 @click.pass_context
 def hil(ctx, mode, can_interface, can_channel, bitrate, log_path, dry_run, out, deadline, realtime, video,
@@ -82,6 +83,10 @@ def hil(ctx, mode, can_interface, can_channel, bitrate, log_path, dry_run, out, 
         refuse("--mode vehicle needs exactly one frame source: --video FILE or --camera-device N")
     cfg = brake_scenario(brake)
     log = log_settings(brake, realtime=False)      # --realtime/--no-realtime paces the mirror itself
+    refuse_models_unless(brake, mode == "vehicle" or (mode == "mirror" and cfg.perception == "camera"),
+                         "apply to --mode vehicle and to --mode mirror with --perception camera only")
+    if mode == "vehicle":
+        camera_models(brake)        # a bad weights file is refused before the bus opens
     out = check_dir(out or DEFAULT_OUT[mode])
     bus_cfg, bus = _open_bus(can_interface, can_channel, bitrate, dry_run)
     from controllers.dbw.bridge import BridgeConfig, DbwBridge
@@ -94,14 +99,15 @@ def hil(ctx, mode, can_interface, can_channel, bitrate, log_path, dry_run, out, 
         else:
             _vehicle(cfg, bridge, out, log_path, bus_cfg, video, camera_device, duration,
                      dict(lateral_m=camera_lateral, height_m=camera_height, pitch_rad=camera_pitch,
-                          fovy_deg=camera_fovy), perception_deadline, not brake["no_tracker"], log)
+                          fovy_deg=camera_fovy), perception_deadline, not brake["no_tracker"], log,
+                     model_choice(brake))
     finally:
         if bus is not None:
             bus.shutdown()
 
 
 def _mirror(cfg, bridge, out: Path, realtime: bool, log_path, bus_cfg, brake: dict, log=None) -> None:
-    models = camera_models() if cfg.perception == "camera" else None
+    models = camera_models(brake) if cfg.perception == "camera" else None
     from twin.hil.mirror import run_mirror
     m = run_mirror(cfg, bridge, out, realtime=realtime, models=models, plots=not brake["no_plots"],
                    video=not brake["no_video"], log_path=log_path, channel=bus_cfg.channel, record=log)
@@ -113,12 +119,12 @@ def _mirror(cfg, bridge, out: Path, realtime: bool, log_path, bus_cfg, brake: di
 
 
 def _vehicle(cfg, bridge, out: Path, log_path, bus_cfg, video, camera_device, duration: float, rig: dict,
-             perception_deadline: float, tracker: bool, log=None) -> None:
+             perception_deadline: float, tracker: bool, log=None, models=None) -> None:
     from controllers.dbw.errors import HilConfigError
     from twin.hil.vehicle_run import run_vehicle_cli
     try:
         s = run_vehicle_cli(cfg, bridge, out, log_path, bus_cfg, video, camera_device, duration, rig,
-                            perception_deadline, tracker=tracker, record=log)
+                            perception_deadline, tracker=tracker, record=log, models=models)
     except HilConfigError as err:     # a frame source OpenCV cannot open
         refuse(" ".join(str(err).split()))
     lat = s["capture_to_command_ms"]

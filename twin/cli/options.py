@@ -664,14 +664,106 @@ def brake_scenario(o: Mapping[str, object]):
     return cfg
 
 
-def camera_models():
-    """The shipped detector and 3D-box network of a camera run; missing weights end the command (exit 1)."""
+class DetectorSpec(InputPath):
+    """``--detector``: ``coco-ssdlite`` or an existing, non-empty weights file (its family is checked on load)."""
+
+    def __init__(self) -> None:
+        super().__init__(suffixes=(".pt", ".onnx"))
+
+    def get_metavar(self, param, ctx=None) -> str:  # noqa: D102
+        return "PATH|coco-ssdlite"
+
+    def convert(self, value, param, ctx):  # noqa: D102
+        from twin.sensors.models import COCO_SSDLITE
+        if str(value).strip() == COCO_SSDLITE:
+            return COCO_SSDLITE
+        path = super().convert(value, param, ctx)
+        if path.stat().st_size == 0:
+            self.fail(f"{str(value)!r}: the weights file is empty", param, ctx)
+        return str(path)
+
+
+class ClassSpec(Text):
+    """``--detector-class``: a class name or a non-negative index."""
+
+    name = "class"
+
+    def get_metavar(self, param, ctx=None) -> str:  # noqa: D102
+        return "NAME|INDEX"
+
+    def convert(self, value, param, ctx):  # noqa: D102
+        text = super().convert(value, param, ctx)
+        if text.lstrip("-").isdigit() and text.startswith("-"):
+            self.fail(f"{text!r}: a class index must be ≥ 0", param, ctx)
+        return text
+
+
+class Box3dFile(InputPath):
+    """``--box3d``: an existing, non-empty ``.pt`` file (the project's format or 3D-BoundingBox's)."""
+
+    def __init__(self) -> None:
+        super().__init__(suffixes=(".pt", ".pth"))
+
+    def convert(self, value, param, ctx):  # noqa: D102
+        path = super().convert(value, param, ctx)
+        if path.stat().st_size == 0:
+            self.fail(f"{str(value)!r}: the weights file is empty", param, ctx)
+        return path
+
+
+MODEL_OPTION_NAMES = ("detector", "detector_class", "box3d")
+"""Parameter names of :func:`model_options`."""
+
+
+def model_options(prefix: str = "") -> Callable:
+    """``--detector PATH|coco-ssdlite``, ``--detector-class NAME|INDEX``, ``--box3d PATH``: the camera
+    pipeline's models (docs/perception.md, "Your own weights"); :func:`camera_models` loads them."""
+    def cap(text: str) -> str:
+        return prefix + (text[0].lower() + text[1:] if prefix else text)
+
+    return _apply((
+        click.option("--detector", type=DetectorSpec(), default=None,
+                     help=cap("Person detector: a YOLOv5 checkpoint of the ultralytics/yolov5 repository, an "
+                          "ultralytics .pt (YOLOv5u, YOLOv8, YOLO11), an ONNX export of either, or coco-ssdlite (the "
+                          "vendored COCO SSDLite, sliced over the road) [default: the shipped twin-trained YOLOv5n].")),
+        click.option("--detector-class", type=ClassSpec("a class name or index"), default=None,
+                     help=cap("Class the detector's boxes are pedestrians of, by name or index [default: "
+                              "person, or the single class of a one-class model].")),
+        click.option("--box3d", type=Box3dFile(), default=None,
+                     help=cap("3D-box network: the project's format or a skhadem/3D-BoundingBox checkpoint "
+                              "(VGG19-bn, model_state_dict) [default: the shipped one].")),
+    ))
+
+
+def model_choice(o: Mapping[str, object]):
+    """The :class:`~twin.sensors.models.ModelChoice` of the model options ``o`` (by parameter name)."""
+    from twin.sensors.models import ModelChoice
+    det, cls, b3 = o.get("detector"), o.get("detector_class"), o.get("box3d")
+    return ModelChoice(None if det is None else str(det), None if cls is None else str(cls),
+                       None if b3 is None else str(b3))
+
+
+def camera_models(o: Mapping[str, object] | None = None, frame_hw=(360, 640)):
+    """The detector and 3D-box network of a camera run, from the model options ``o`` (default: the shipped
+    ones). A user's file that cannot be used is refused in one line naming the option (exit 2); missing
+    shipped weights end the command (exit 1)."""
     from perception.errors import WeightsError
-    from twin.sensors.perception import make_box3d, make_detector
+    from twin.sensors.models import ModelOptionError, load_models
+    choice = model_choice(o or {})
     try:
-        return make_detector(), make_box3d()
+        return load_models(choice, frame_hw=frame_hw)
+    except ModelOptionError as err:
+        refuse(_one_line(err))
     except WeightsError as err:
         raise click.ClickException(_one_line(err)) from None
+
+
+def refuse_models_unless(o: Mapping[str, object], ok: bool, why: str) -> None:
+    """Refuse the model options when ``ok`` is false (e.g. a run without the camera): ``why`` says so."""
+    typed = {"detector": "--detector", "detector_class": "--detector-class", "box3d": "--box3d"}
+    given_ = [typed[n] for n in MODEL_OPTION_NAMES if o.get(n) is not None]
+    if given_ and not ok:
+        refuse(f"{', '.join(given_)}: {why}")
 
 
 # ================================================================================================ run logs

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import click
 
-from twin.cli.options import (Bounded, DatasetDir, InputPath, LIGHTINGS, OutputFile, check_file, config_errors,
-                              imgsz_option, out_dir_option, refuse, seed_option)
+from twin.cli.options import (Bounded, Box3dFile, ClassSpec, DatasetDir, DetectorSpec, InputPath, LIGHTINGS,
+                              OutputFile, camera_models, check_file, config_errors, imgsz_option, out_dir_option,
+                              refuse, seed_option)
 
 DETECTOR_RECIPE = {"dataset_n": 1500, "dataset_seed": 1, "epochs": 12, "imgsz": 416, "batch": 16, "seed": 0}
 """How the shipped detector was trained (the defaults of ``twin train-detector``)."""
@@ -117,34 +118,49 @@ def train_box3d(out, data, dataset_n, dataset_seed, epochs, dim_weight, seed) ->
 @click.option("--fps", type=Bounded(1, 60, "Hz"), default=15.0, show_default=True, help="Camera frame rate, Hz.")
 @click.option("--noise", type=Bounded(0, 50, "DN"), default=2.0, show_default=True,
               help="Std of the Gaussian sensor noise added to each frame, digital numbers (0–255 scale).")
-@click.option("--detector", type=InputPath(), default=None,
-              help="Detector weights (.pt ultralytics, .onnx YOLOv5/ultralytics export). Default: shipped.")
+@click.option("--detector", type=DetectorSpec(), default=None,
+              help="Detector: a YOLOv5-repository or ultralytics .pt, an ONNX export of either, or coco-ssdlite "
+                   "(the vendored COCO SSDLite, sliced over the road). Default: shipped.")
+@click.option("--detector-class", type=ClassSpec("a class name or index"), default=None,
+              help="Class the detector's boxes are pedestrians of, by name or index [default: person, or the "
+                   "single class of a one-class model].")
 @click.option("--backend", type=click.Choice(["auto", "ultralytics", "onnx"]), default="auto", show_default=True,
-              help="Detector runtime: auto (ultralytics for .pt, onnxruntime for .onnx); onnx with a .pt "
-                   "exports it first (cached).")
-@imgsz_option("Detector input size, px (multiple of 32; default 416, the shipped model's).")
-@click.option("--box3d", type=InputPath(), default=None, help="3D-box network weights. Default: shipped.")
+              help="Detector runtime of an ultralytics .pt: auto (ultralytics for .pt, onnxruntime for .onnx); onnx "
+                   "with a .pt exports it first (cached).")
+@imgsz_option("Detector input size of an ultralytics .pt, px (multiple of 32; default 416, the shipped model's).")
+@click.option("--box3d", type=Box3dFile(), default=None,
+              help="3D-box network: the project's format or a skhadem/3D-BoundingBox checkpoint. Default: shipped.")
 @click.option("--no-tracker", is_flag=True, help="Report no tracked range (tracker off).")
-def eval_perception(out, seeds, lightings, seconds_per_range, fps, noise, detector, backend, imgsz, box3d,
-                    no_tracker) -> None:
+def eval_perception(out, seeds, lightings, seconds_per_range, fps, noise, detector, detector_class, backend, imgsz,
+                    box3d, no_tracker) -> None:
     """The paper's static test: one pedestrian at 5–25 m, detection rate and range errors per range."""
     if seconds_per_range * fps < 1.0 - 1e-9:
         refuse(f"--seconds-per-range {seconds_per_range:g} s at --fps {fps:g} Hz is fewer than one frame per "
                f"range; allowed --seconds-per-range × --fps ≥ 1 (here --seconds-per-range ≥ {1.0 / fps:.4g} s)")
     from perception.errors import WeightsError
     from twin.scenarios.perception_eval import PerceptionEvalConfig, run_perception_eval
-    from twin.sensors.perception import DEFAULT_IMGSZ, make_box3d, make_detector
+    from twin.sensors.models import models_record
+    from twin.sensors.perception import DEFAULT_IMGSZ, make_detector
     with config_errors({"seconds_per_range": "--seconds-per-range", "fps": "--fps", "seeds": "--seeds",
                         "lightings": "--lighting", "noise_dn": "--noise"}):
         cfg = PerceptionEvalConfig(seconds_per_range=seconds_per_range, fps=fps, seeds=tuple(range(seeds)),
                                    lightings=tuple(dict.fromkeys(lightings)) or LIGHTINGS, noise_dn=noise)
-    try:
-        det = make_detector(detector, backend=backend, imgsz=imgsz or DEFAULT_IMGSZ)
-        b3 = make_box3d(box3d)
-    except (WeightsError, ValueError) as err:
-        raise click.ClickException(str(err)) from None
+    opts = {"detector": detector, "detector_class": detector_class, "box3d": box3d}
+    legacy = backend != "auto" or imgsz is not None
+    if legacy and (detector == "coco-ssdlite" or detector_class is not None):
+        refuse("--backend and --imgsz apply to an ultralytics .pt or .onnx --detector without --detector-class "
+               "(other families run at their own input size)")
+    det, b3 = camera_models(opts)
+    if legacy:
+        info = getattr(det, "info", None)
+        try:
+            det = make_detector(None if detector is None else Path(detector), backend=backend,
+                                imgsz=imgsz or DEFAULT_IMGSZ)
+        except (WeightsError, ValueError) as err:
+            refuse(f"--detector {detector or 'shipped'}: {' '.join(str(err).split())}")
+        det.info = info             # the same file (sha256, class); the runtime and size are in backend, imgsz
     meta = {"detector": str(detector or "shipped"), "backend": backend, "imgsz": imgsz or DEFAULT_IMGSZ,
-            "box3d": str(box3d or "shipped"), "tracker": not no_tracker}
+            "box3d": str(box3d or "shipped"), "tracker": not no_tracker, "models": models_record(det, b3)}
     res = run_perception_eval(cfg, out, detector=det, box3d=b3, tracker=not no_tracker, meta=meta, progress=True)
     for lighting, entry in res["by_lighting"].items():
         parts = []

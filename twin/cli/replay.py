@@ -7,8 +7,8 @@ from pathlib import Path
 import click
 
 from twin.cli.options import (BRAKE_FIELDS, Bounded, InputPath, Text, brake_scenario, brake_scenario_options,
-                              camera_models, camera_pose_options, config_errors, given, out_dir_option, refuse,
-                              typed_option)
+                              camera_models, camera_pose_options, config_errors, given, model_choice, model_options,
+                              out_dir_option, refuse, refuse_models_unless, typed_option)
 
 LOG_SUFFIXES = (".log", ".asc", ".blf", ".mcap")
 """LOG formats: a CAN log (candump, Vector ASC, BLF) of a car drive, or an MCAP (twin or car)."""
@@ -86,6 +86,7 @@ def _refuse_given(ctx: click.Context, names, why: str) -> None:
               help="Car drives: longest time without a processed frame before the bridge fails safe, s.")
 @camera_pose_options(prefix="car drives: ", fovy=True)
 @brake_scenario_options
+@model_options("Stage perception: ")
 @click.pass_context
 def replay(ctx, log: Path, out: Path, stage: str, tolerances, video, frame_times, image_topic, can_topic, deadline,
            perception_deadline, camera_lateral, camera_height, camera_pitch, camera_fovy, **brake) -> None:
@@ -129,7 +130,13 @@ def replay(ctx, log: Path, out: Path, stage: str, tolerances, video, frame_times
         stage = choose_stage(opened, stage)
     except ReplayError as err:
         refuse(" ".join(str(err).split()))
-    models = camera_models() if (stage == "perception" and not car) else None
+    refuse_models_unless(brake, stage == "perception", "apply to --stage perception only (the controllers stage "
+                                                       "runs on the logged perception output)")
+    models = None
+    if stage == "perception":
+        models = camera_models(brake) if not car else model_choice(brake)
+        if car:
+            camera_models(brake)        # a bad weights file is refused before the drive is replayed
     from twin.replay.api import replay as run_replay
     rig = dict(lateral_m=camera_lateral, height_m=camera_height, pitch_rad=camera_pitch, fovy_deg=camera_fovy)
     try:

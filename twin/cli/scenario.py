@@ -5,8 +5,8 @@ from pathlib import Path
 
 import click
 
-from twin.cli.options import (Bounded, InputPath, OneOf, Text, controller_option, log_options, log_settings,
-                              out_dir_option, refuse, seed_option)
+from twin.cli.options import (Bounded, InputPath, OneOf, Text, camera_models, controller_option, log_options,
+                              log_settings, model_options, out_dir_option, refuse, refuse_models_unless, seed_option)
 
 PERCEPTIONS = ("truth", "noisy", "camera")
 
@@ -74,18 +74,22 @@ def _concrete(file: Path, assignments) -> tuple[Path, dict]:
 @click.option("--no-aeb", is_flag=True, help="No AEB: the driver holds the speed throughout.")
 @seed_option()
 @controller_option
+@model_options("With --perception camera: ")
 @out_dir_option("Output folder (replaced atomically when the run completes).", required=True)
 @log_options()
 @click.argument("file", type=InputPath(suffixes=(".xosc",)))
 def run(file: Path, params, perception: str, no_aeb: bool, seed: int, controller: str | None, out: Path,
-        **log_opts) -> None:
+        detector, detector_class, box3d, **log_opts) -> None:
     """Run one concrete scenario FILE.xosc (or a variation with one combination); writes metrics.json,
     verdict.json, trace.csv and summary.png to --out."""
     base, merged = _concrete(file, params)
     log = log_settings(log_opts)
+    model_opts = {"detector": detector, "detector_class": detector_class, "box3d": box3d}
+    refuse_models_unless(model_opts, perception == "camera", "apply to --perception camera only")
+    models = camera_models(model_opts) if perception == "camera" else None
     from twin.scenarios.ncap.runner import run_concrete
     metrics = run_concrete(base, merged, perception=perception, aeb=not no_aeb, seed=seed, out=out,
-                           controller=controller, log=log)
+                           controller=controller, log=log, models=models)
     loc = metrics["actual_impact_location_pct"]
     click.echo(f"{metrics['scenario_id']} {metrics['ego_speed_kph']:g} km/h, impact location "
                f"{metrics['impact_location_pct']:g} %, {metrics['lighting']}: collision {metrics['collision']}, "

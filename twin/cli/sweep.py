@@ -8,7 +8,8 @@ from pathlib import Path
 
 import click
 
-from twin.cli.options import Bounded, InputPath, OneOf, Text, controller_option, out_dir_option, refuse, seed_option
+from twin.cli.options import (Bounded, InputPath, OneOf, Text, camera_models, controller_option, model_choice,
+                              model_options, out_dir_option, refuse, refuse_models_unless, seed_option)
 
 PERCEPTIONS = ("truth", "noisy", "camera")
 """Range sources of a run (camera: the roof camera through the perception pipeline)."""
@@ -32,14 +33,16 @@ WORKERS_MAX = 512
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
 @click.option("--no-grade", is_flag=True, help="Skip the Euro NCAP calculator and report.html.")
 @controller_option
+@model_options("With --perception camera: ")
 @out_dir_option("Sweep folder: runs/<job_id>/ per run, results.parquet and results.csv. A previous sweep folder "
                 "is resumed: its finished runs are kept.", required=True)
 @click.argument("variation", type=InputPath(suffixes=(".xosc",)), metavar="VARIATION")
 def sweep(variation: Path, perception: str, workers: int, backend: str, ray_address: str | None, no_aeb: bool,
-          seed: int, no_progress: bool, no_grade: bool, controller: str | None, out: Path) -> None:
+          seed: int, no_progress: bool, no_grade: bool, controller: str | None, out: Path, **model_opts) -> None:
     """Run every concrete scenario of the ParameterValueDistribution VARIATION (an .xosc file)."""
     if ray_address is not None and backend != "ray":
         refuse(f"--ray-address {ray_address!r} applies to --backend ray only")
+    refuse_models_unless(model_opts, perception == "camera", "apply to --perception camera only")
     from twin.scenarios.ncap.errors import ScenarioError
     from twin.scenarios.ncap.variations import read_variation
     try:
@@ -52,9 +55,14 @@ def sweep(variation: Path, perception: str, workers: int, backend: str, ray_addr
     kwargs = {"scenario_file": str(var.scenario_file), "perception": perception, "aeb": not no_aeb, "seed": seed}
     if controller is not None:   # only when given, so the job ids (hashes of the kwargs) of default sweeps stay
         kwargs["controller"] = controller
+    meta = {}
+    if perception == "camera":
+        models_kw, meta = _sweep_models(model_opts, out)
+        if models_kw is not None:   # only for other weights than the shipped ones: default job ids stay
+            kwargs["models"] = models_kw
     jobs = [Job(combo, kwargs) for combo in var.combinations]
     res = run_sweep(jobs, ncap_run, out, workers=workers, backend=backend, ray_address=ray_address,
-                    progress=not no_progress)
+                    progress=not no_progress, meta=meta)
     click.echo(f"{len(jobs)} runs of {var.scenario_file.name}: {res.n_ok} ok, {res.n_error} errors "
                f"({res.ran} run now, {res.skipped} kept from before); written {out}/results.parquet, results.csv")
     if not no_grade and res.n_ok:
@@ -62,3 +70,27 @@ def sweep(variation: Path, perception: str, workers: int, backend: str, ray_addr
         click.echo(grade_and_report([out], out))
     if res.n_error:
         raise SystemExit(1)
+
+
+def _sweep_models(model_opts: dict, out: Path) -> tuple[dict | None, dict]:
+    """(``models`` job argument or None for the shipped ones, ``sweep.json`` metadata) of a camera sweep; the
+    models are loaded here once (a bad file is refused before any run) and a resume with other weights than
+    the earlier sweep in ``out`` used is refused."""
+    from twin.scenarios.ncap.sweep import previous_meta
+    from twin.sensors.models import models_record
+    choice = model_choice(model_opts)
+    record = models_record(*camera_models(model_opts))
+    before = previous_meta(out)
+    if before is not None and before.get("models") is not None:
+        for role, option in (("detector", "--detector"), ("box3d", "--box3d")):
+            old, new = before["models"].get(role) or {}, record.get(role) or {}
+            if old.get("sha256") != new.get("sha256") or old.get("class") != new.get("class"):
+                refuse(f"{option}: --out {str(out)!r} holds a sweep run with the {role} {old.get('path')} "
+                       f"(sha256 {str(old.get('sha256'))[:12]}…, class {old.get('class')!r}), not "
+                       f"{new.get('path')} (sha256 {str(new.get('sha256'))[:12]}…, class {new.get('class')!r}); "
+                       f"a sweep with other weights is a different sweep: give it another --out")
+    kw = None
+    if not choice.is_default:
+        kw = {**choice.as_dict(), "detector_sha256": (record["detector"] or {}).get("sha256"),
+              "box3d_sha256": (record["box3d"] or {}).get("sha256")}
+    return kw, {"models": record}

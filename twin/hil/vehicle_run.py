@@ -23,13 +23,17 @@ NOMINAL_WHEEL_RADIUS_M = 0.33
 
 def build_vehicle_loop(cfg, bridge, frames: FrameSource, rig_kwargs: dict, perception_deadline_s: float,
                        tracker: bool = True, models=None, synchronous: bool = False) -> VehicleLoop:
-    """The loop of vehicle mode: camera model from the rig and the frames' size, the shipped models."""
+    """The loop of vehicle mode: camera model from the rig and the frames' size; ``models`` loaded models
+    ``(detector, box3d)``, a :class:`~twin.sensors.models.ModelChoice` (loaded for the frames' size), or None
+    (the shipped ones)."""
     from twin.scene.compose import CameraRig
-    from twin.sensors.perception import make_box3d, make_detector, make_pipeline
+    from twin.sensors.models import ModelChoice, load_models
+    from twin.sensors.perception import make_pipeline
     rig = CameraRig(**rig_kwargs, width_px=frames.width_px, height_px=frames.height_px)
     camera = camera_from_rig(rig, frames.width_px, frames.height_px)
-    detector, box3d = models if models is not None else (make_detector(frame_hw=(frames.height_px, frames.width_px)),
-                                                         make_box3d())
+    if not isinstance(models, tuple):
+        models = load_models(ModelChoice.from_dict(models), frame_hw=(frames.height_px, frames.width_px))
+    detector, box3d = models
     pipeline = make_pipeline(camera, detector=detector, box3d=box3d, tracker=tracker)
     node = BrakeTestController(cfg, NOMINAL_WHEEL_RADIUS_M, 0.0)
     return VehicleLoop(bridge, frames, pipeline, node, VehicleConfig(perception_deadline_s=perception_deadline_s),
@@ -41,7 +45,10 @@ def write_vehicle_outputs(tmp: Path, loop: VehicleLoop, bridge) -> dict:
     rows = np.array([[float(r.get(c, np.nan)) for c in PERCEPTION_COLUMNS] for r in loop.rows],
                     dtype=float).reshape(-1, len(PERCEPTION_COLUMNS))
     write_csv(tmp / "perception.csv", PERCEPTION_COLUMNS, rows)
+    from twin.sensors.models import models_record
+    pipe = loop.pipeline
     summary = {"mode": "vehicle", "frames": len(loop.rows), "brake_onset_time_s": loop.node.onset_s,
+               "models": models_record(pipe.detector, pipe.box3d),
                "perception_error": loop.error, "hil": bridge.summary(),
                "capture_to_command_ms": latency_summary(rows[:, PERCEPTION_COLUMNS.index("capture_to_command_ms")])}
     write_json(tmp / "hil.json", summary)
@@ -57,13 +64,14 @@ def attach_log(record, tmp: Path, cfg, bridge, log, channel: str, loop: VehicleL
         return None
     from twin.record.hil import attach
     source = f"video {Path(video).name}" if video is not None else f"camera device {camera_device}"
+    from twin.sensors.models import models_metadata
     return attach(record, tmp, "vehicle", cfg, bridge, log, channel, loop, NOMINAL_WHEEL_RADIUS_M, 0.0,
-                  extra={"frame_source": source})
+                  extra={"frame_source": source, "models": models_metadata(loop.pipeline)})
 
 
 def run_vehicle_cli(cfg, bridge, out: Path, log_path: Optional[Path], bus_cfg, video, camera_device,
                     duration_s: float, rig_kwargs: dict, perception_deadline_s: float, tracker: bool = True,
-                    record=None) -> dict:
+                    record=None, models=None) -> dict:
     """The CLI's vehicle mode in real time; returns the summary written to ``OUT/hil.json``.
 
     ``record`` (:class:`~twin.record.recorder.LogOptions`, or None) adds ``OUT/run.mcap`` (written inside the
@@ -72,7 +80,7 @@ def run_vehicle_cli(cfg, bridge, out: Path, log_path: Optional[Path], bus_cfg, v
     """
     frames = FrameSource(video, camera_device)
     try:
-        loop = build_vehicle_loop(cfg, bridge, frames, rig_kwargs, perception_deadline_s, tracker)
+        loop = build_vehicle_loop(cfg, bridge, frames, rig_kwargs, perception_deadline_s, tracker, models)
         with atomic_output_dir(Path(out)) as tmp:
             log = FrameLog(Path(log_path) if log_path is not None else tmp / "frames.log", bus_cfg.channel)
             recorder = None

@@ -165,8 +165,9 @@ def replay(log, cfg, stage: str, out: Path, tolerance: Optional[dict] = None, pl
         Signal → largest allowed |diff| (others: :data:`~twin.replay.compare.DEFAULT_TOLERANCES`).
     plots : bool
         Write ``replay.png``.
-    models : (detector, box3d), optional
-        Loaded perception models (default: the shipped ones).
+    models : (detector, box3d) or ModelChoice, optional
+        Perception models, loaded or to load (:mod:`twin.sensors.models`; default: the shipped ones); the
+        perception stage records them under ``models`` (path, sha256, family, input size, class).
     rig_kwargs : dict, optional
         Car drives: the camera pose (:class:`~twin.scene.compose.CameraRig` fields except the size).
     perception_deadline_s, deadline_s : float
@@ -179,6 +180,13 @@ def replay(log, cfg, stage: str, out: Path, tolerance: Optional[dict] = None, pl
     """
     stage = choose_stage(log, stage)
     info: dict = {}
+    record = None
+    if stage == "perception":
+        from twin.sensors.models import ModelChoice, load_models, models_record
+        loaded = models if isinstance(models, tuple) else load_models(ModelChoice.from_dict(models))
+        record = models_record(*loaded)
+        if not isinstance(log, CarLog):
+            models = loaded
     if isinstance(log, CarLog):
         logged, replayed, info = replay_car(log, cfg, rig_kwargs or {}, perception_deadline_s, deadline_s,
                                             tracker=cfg.tracker, models=models)
@@ -193,6 +201,8 @@ def replay(log, cfg, stage: str, out: Path, tolerance: Optional[dict] = None, pl
                "malformed": log.malformed.as_dict(), "malformed_total": log.malformed.total,
                "malformed_examples": log.malformed.examples, "stage_info": info,
                "config": cfg.model_dump(mode="json")}
+    if record is not None:
+        summary["models"] = record
     if isinstance(log, TwinLog):
         summary["logged_command"] = log.metadata.get("command")
     write_outputs(out, summary, cmp, plots=plots, title=f"{log.kind} log, stage {stage}")

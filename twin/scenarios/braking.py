@@ -480,8 +480,12 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
     sensor, camera = range_source(cfg, twin, pedestrian, models, video_path, ground_truth)
     lane_keeper = lane_keeper_for(cfg, twin, camera)
     if recorder is not None:
+        extra = None
+        if camera is not None:
+            from twin.sensors.models import models_metadata
+            extra = {"models": models_metadata(camera.pipeline)}
         recorder.begin(twin, wheel_radius_m=twin.wheel_radius_m, feedforward_fraction=brake_feedforward(twin, cfg),
-                       control_period_s=cfg.control_period_s)
+                       control_period_s=cfg.control_period_s, extra=extra)
         if camera is not None:
             camera.recorder = recorder
         if lane_keeper is not None:

@@ -27,7 +27,8 @@ from twin.sensors.camera import Camera, add_sensor_noise
 from twin.sensors.camera_range import CameraRange, CameraRangeParams, FrameRecord
 from twin.sensors.ground_truth import pedestrian_labels
 from twin.sensors.overlay import annotate_frame
-from twin.sensors.perception import make_box3d, make_detector, make_pipeline
+from twin.sensors.models import load_models, models_record
+from twin.sensors.perception import make_pipeline
 
 NOISE_DN = 2.0
 """Std of the Gaussian sensor noise added to every frame, digital numbers (0–255)."""
@@ -76,7 +77,7 @@ class CameraLoop:
         model = self.cam.model_in_car()
         self.camera_model = model
         """The camera's :class:`~perception.camera_model.PinholeCamera` in the car (intrinsics, mount)."""
-        detector, box3d = models if models is not None else (make_detector(), make_box3d())
+        detector, box3d = models if models is not None else load_models()
         self.pipeline = make_pipeline(model, detector=detector, box3d=box3d, tracker=tracker,
                                       self_mask=self.cam.self_mask())
         self.mount_x_m = float(model.position_in_car_m[0])
@@ -206,6 +207,7 @@ class CameraLoop:
             "latency_s": p.fixed_latency_s if p.latency == "fixed" else (
                 float(statistics.mean(r["wall_s"] for r in rows)) if rows else None),
             "median_stage_ms": stage,
+            "models": models_record(self.pipeline.detector, self.pipeline.box3d),
         }
 
     def close(self) -> None:

@@ -195,7 +195,7 @@ def test_hil_names_the_option_not_the_config_field(work):
 def test_camera_run_lists_only_the_files_it_wrote(work, monkeypatch, no_video):
     import twin.cli.brake as brake_cli
     import twin.scenarios.outputs as outputs
-    monkeypatch.setattr(brake_cli, "camera_models", lambda: (None, None))
+    monkeypatch.setattr(brake_cli, "camera_models", lambda o=None: (None, None))
 
     def fake(cfg, out, plots, video, models):
         out.mkdir()

@@ -74,14 +74,18 @@ def _params(cmd: click.Command) -> dict:
 
 def test_the_braking_options_are_one_definition_shared_by_brake_and_hil():
     brake, hil = _params(main.commands["brake"]), _params(main.commands["hil"])
-    # --realtime: twin brake's opt-in pacing (run logs, docs/logs.md); twin hil keeps its own --realtime/--no-realtime
-    shared = [n for n in brake if n not in ("out", "realtime")]
+    # --realtime: twin brake's opt-in pacing (run logs, docs/logs.md); twin hil keeps its own --realtime/--no-realtime;
+    # the model options are one definition too (options.model_options) with a help prefix naming the modes
+    shared = [n for n in brake if n not in ("out", "realtime", "detector", "detector_class", "box3d")]
     assert len(shared) >= 20
     for name in shared:
         a, b = brake[name], hil[name]
         assert (a.opts, a.default, type(a.type), a.help) == (b.opts, b.default, type(b.type), b.help), name
         if hasattr(a.type, "describe"):
             assert a.type.describe() == b.type.describe(), name
+    for name in ("detector", "detector_class", "box3d"):
+        a, b = brake[name], hil[name]
+        assert (a.opts, a.default, type(a.type)) == (b.opts, b.default, type(b.type)), name
 
 
 def test_every_command_has_help_with_its_options():

@@ -45,9 +45,12 @@ class NcapCamera:
         Seed of the sensor noise.
     ground_truth : bool
         Render the segmentation each frame to score detections (first detection, detection rate).
+    models : (detector, box3d), optional
+        Loaded perception models (default: the shipped ones).
     """
 
-    def __init__(self, twin, aeb_config: AebConfig, ped_x_m: float, seed: int, ground_truth: bool = True) -> None:
+    def __init__(self, twin, aeb_config: AebConfig, ped_x_m: float, seed: int, ground_truth: bool = True,
+                 models=None) -> None:
         from twin.scenarios.camera_loop import CameraLoop
         from twin.sensors.camera_range import CameraRangeParams
         self.twin = twin
@@ -64,7 +67,7 @@ class NcapCamera:
             return self.predictor
 
         self.loop = CameraLoop(twin, ped_x_m, seed, params, tracker=True, ground_truth=ground_truth,
-                               predictor_for=predictor_for)
+                               predictor_for=predictor_for, models=models)
         self.travel_at: dict[float, float] = {}
         """Ego travel (m) at each frame's time, by the frame's stamp."""
 
@@ -143,6 +146,7 @@ class NcapCamera:
             "camera_raw_range_rmse_m": pm["raw_range_rmse_m"],
             "camera_median_detector_ms": pm["median_stage_ms"]["detector_ms"],
             "camera_median_render_ms": pm["median_stage_ms"]["render_ms"],
+            "models": pm["models"],
         }
 
     def close(self) -> None:

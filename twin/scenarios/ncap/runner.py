@@ -310,12 +310,14 @@ class NcapTask(Task):
         Seed of the noisy perception and of the camera's sensor noise.
     controller : str, optional
         A longitudinal controller factory ``module:factory``.
+    models : (detector, box3d), optional
+        The camera's loaded perception models (default: the shipped ones; :mod:`twin.sensors.models`).
     """
 
     columns = TRACE_COLUMNS
 
     def __init__(self, twin, plan: Plan, aeb: bool, perception: str, seed: int,
-                 controller: str | None = None) -> None:
+                 controller: str | None = None, models=None) -> None:
         from controllers.dbw.controller_node import BrakeTestController, speed_hold_feedforward
         from twin.scenarios.braking import BrakeScenario
         self.twin, self.plan, self.aeb = twin, plan, aeb
@@ -340,7 +342,7 @@ class NcapTask(Task):
         self.camera = None
         if perception == "camera":
             from twin.scenarios.ncap.camera import NcapCamera
-            self.camera = NcapCamera(twin, aeb_config, plan.motion.start[0], seed)
+            self.camera = NcapCamera(twin, aeb_config, plan.motion.start[0], seed, models=models)
             self.camera.true_gap_fn = lambda: self.ped[0] - self.twin.state().mount_x_m
         self.x0_m = float(twin.chassis_pos()[0])
         self.variables = dict(sc.variables)
@@ -587,7 +589,8 @@ def _as(like, value):
 
 # ============================================================================================ the API
 def run_concrete(scenario_file, params: dict | None = None, perception: str = "truth", aeb: bool = True,
-                 seed: int = 0, out: Path | None = None, controller: str | None = None, log=None) -> dict:
+                 seed: int = 0, out: Path | None = None, controller: str | None = None, log=None,
+                 models=None) -> dict:
     """Run one concrete NCAP scenario on the twin and return its flat, JSON-able metrics.
 
     Parameters
@@ -610,6 +613,9 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     log : twin.record.recorder.LogOptions, optional
         Record the run's channels: ``run.mcap`` in ``out`` (``log.mcap``) and/or the live view; the other
         outputs do not change.
+    models : ModelChoice or dict or (detector, box3d), optional
+        The camera's perception models: a :class:`~twin.sensors.models.ModelChoice` (or its ``as_dict``), loaded
+        here, or models already loaded; default the shipped ones. They are recorded under ``models``.
 
     Returns
     -------
@@ -627,15 +633,21 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     plan = make_plan(sc)
     twin = Twin(twin_config(plan))
     twin.reset(speed_mps=plan.speed_mps)
-    task = NcapTask(twin, plan, aeb, perception, seed, controller)
+    loaded = None
+    if perception == "camera":
+        from twin.sensors.models import ModelChoice, load_models
+        loaded = models if isinstance(models, tuple) else load_models(ModelChoice.from_dict(models))
+    task = NcapTask(twin, plan, aeb, perception, seed, controller, models=loaded)
     recorder = None
     if log is not None and log.active:
         from twin.record.recorder import recorder_for
+        from twin.sensors.models import models_metadata
         recorder = recorder_for(log, None, "scenario", {"scenario_file": str(sc.path), "parameters": dict(params or {}),
                                                         "perception": perception, "aeb": bool(aeb), "seed": int(seed),
                                                         "controller": controller})
         recorder.begin(twin, wheel_radius_m=twin.wheel_radius_m, feedforward_fraction=task.feedforward_fraction,
-                       control_period_s=CONTROL_PERIOD_S)
+                       control_period_s=CONTROL_PERIOD_S,
+                       extra={"models": models_metadata(task.camera.loop.pipeline)} if task.camera else None)
         task.recorder = recorder
         if task.camera is not None:
             task.camera.loop.recorder = recorder
@@ -699,8 +711,12 @@ def verdict_of(metrics: dict) -> dict:
     try:
         from twin.scenarios.ncap.verdicts import verdict
     except ImportError:
-        return {k: metrics[k] for k in ("scenario_id", "collision", "impact_speed_kph", "speed_reduction_kph")}
-    return verdict(metrics)
+        out = {k: metrics[k] for k in ("scenario_id", "collision", "impact_speed_kph", "speed_reduction_kph")}
+    else:
+        out = verdict(metrics)
+    if metrics.get("models") is not None:
+        out["models"] = metrics["models"]      # the camera's weights: path, sha256, family, input size, class
+    return out
 
 
 def write_outputs(out: Path, metrics: dict, trace: np.ndarray, extra: dict | None = None) -> None:

@@ -388,7 +388,7 @@ depends only on the jobs)."""
 
 
 def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "truth", aeb: bool = True,
-             seed: int = 0, controller: str | None = None) -> dict:
+             seed: int = 0, controller: str | None = None, models: dict | None = None) -> dict:
     """One concrete Euro NCAP run of a sweep: ``run_concrete`` and its verdict, as one flat dictionary.
 
     Parameters
@@ -401,6 +401,9 @@ def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "tru
         The base scenario.
     perception, aeb, seed, controller
         As :func:`twin.scenarios.ncap.runner.run_concrete`.
+    models : dict, optional
+        The camera's models (:meth:`twin.sensors.models.ModelChoice.as_dict`, with the files' sha256); each
+        worker process loads them once. Default: the shipped ones.
 
     Returns
     -------
@@ -408,11 +411,22 @@ def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "tru
         The run's metrics without :data:`TIMING_KEYS`, and its verdict under ``verdict``.
     """
     from twin.scenarios.ncap.runner import run_concrete, verdict_of
+    if models is not None:
+        _check_model_files(models)
     metrics = run_concrete(scenario_file, params, perception=perception, aeb=aeb, seed=seed, out=out,
-                           controller=controller)
+                           controller=controller, models=models)
     row = {k: v for k, v in metrics.items() if k not in TIMING_KEYS}
-    row["verdict"] = verdict_of(metrics)
+    row["verdict"] = {k: v for k, v in verdict_of(metrics).items() if k != "models"}   # once per row: models.*
     return row
+
+
+def _check_model_files(models: dict) -> None:
+    """Refuse to run when a model file's sha256 is not the one the sweep was started with."""
+    from perception.model_info import file_sha256
+    for role in ("detector", "box3d"):
+        path, want = models.get(role), models.get(f"{role}_sha256")
+        if path and want and Path(path).is_file() and file_sha256(path) != want:
+            raise RuntimeError(f"{role} weights {path} changed since the sweep started (sha256 {want[:12]}…)")
 
 
 # ================================================================================================ the sweep
@@ -506,7 +520,7 @@ def prepare_out(out: Path, option: str = "--out") -> Path:
 
 def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out: Path, workers: int = 1,
               backend: Literal["local", "ray"] = "local", ray_address: Optional[str] = None,
-              progress: bool = True, retry_errors: bool = True) -> SweepResult:
+              progress: bool = True, retry_errors: bool = True, meta: Optional[Mapping[str, Any]] = None) -> SweepResult:
     """Run every job (skipping those already finished in ``out``) and write the results table.
 
     Parameters
@@ -527,6 +541,8 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
         Show a progress bar on stderr.
     retry_errors : bool
         Run again the jobs whose earlier run ended in an error.
+    meta : mapping, optional
+        What else identifies the sweep (e.g. ``models``: the weights' records), written into ``sweep.json``.
 
     Returns
     -------
@@ -559,7 +575,7 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
     install_sigterm_handler()
     with atomic_output_file(out / "sweep.json") as tmp:
         write_json(tmp, {"run_fn": _fn_name(run_fn), "backend": backend, "workers": int(workers),
-                         "ray_address": ray_address, "jobs": [
+                         "ray_address": ray_address, **_plain(dict(meta or {})), "jobs": [
                              {"job_id": j.job_id, "params": j.params, "kwargs": _plain(j.kwargs)} for j in jobs]})
     records: list = [None] * len(jobs)
     for i, job in enumerate(jobs):
@@ -600,5 +616,14 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
     return result
 
 
-__all__ = ["Job", "SweepResult", "run_sweep", "ncap_run", "execute", "load_record", "record_row", "rows_table", "write_tables",
+def previous_meta(out: Path) -> Optional[dict]:
+    """The ``sweep.json`` of an earlier sweep in ``out`` (None when there is none or it cannot be read)."""
+    try:
+        data = json.loads((Path(out) / "sweep.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+__all__ = ["Job", "SweepResult", "previous_meta", "run_sweep", "ncap_run", "execute", "load_record", "record_row", "rows_table", "write_tables",
            "prepare_out", "BACKENDS"]
