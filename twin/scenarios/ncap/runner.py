@@ -185,7 +185,7 @@ def make_plan(sc: Scenario) -> Plan:
     side = (1 if math.sin(motion.heading_rad) > 0 else -1) if crossing else 1
     ref_off = float(sc.parameters.get("VRU_collisionPointOffset", 0.0)) if crossing else 0.0
     plan = Plan(sc, s0, t0, v, motion, ped.length_m, ped.width_m, ped.height_m, ref_off, side,
-                float(sc.parameters.get("ImpactLocation", 50.0)), math.nan)
+                float(sc.impact_location_pct), math.nan)
     # nominal impact: the nominal bumper reaches the pedestrian's near face
     if sync_time is not None:
         plan.nominal_impact_time_s = sync_time
@@ -686,6 +686,8 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
         "sim_time_s": float(trace[-1, 0]) if loop.ticks else 0.0,
         "wall_time_s": time.perf_counter() - wall0,
     }
+    metrics.update(protocol=sc.protocol, protocol_evidence=sc.protocol_evidence,
+                   impact_location_source=sc.impact_location_source)
     if task.camera is not None:
         metrics.update(task.camera.metrics())
     if out is not None:

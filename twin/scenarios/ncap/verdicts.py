@@ -38,6 +38,8 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, Optional
 
+from twin.scenarios.ncap.protocol import ncap_grid, protocol_of, test_code
+
 KPH_PER_MPS = 3.6
 
 #: Keys :func:`verdict` needs in a run's metrics.
@@ -409,7 +411,11 @@ def verdict(metrics: Mapping[str, Any]) -> dict:
         JSON-able: ``scenario_id``, ``lighting``, ``ego_speed_kph``, ``impact_location_pct``,
         ``collision``, ``impact_speed_mps``, ``impact_speed_kph``, ``speed_reduction_kph``,
         ``ncap_band`` (str or None), ``ncap_grid_speed_kph``, ``fmvss127`` and ``r152`` (dicts with
-        ``result`` = ``pass``/``fail``/``not applicable``).
+        ``result`` = ``pass``/``fail``/``not applicable``); ``protocol`` (the run's ``protocol``, else from the
+        ``Scenario_ID`` naming: :func:`twin.scenarios.ncap.protocol.protocol_of`), ``test`` (the Scenario_ID
+        without an impact-location suffix, judged by FMVSS 127 and UN R152), ``ncap_grid`` (the Euro NCAP grid
+        graded against; None for a 2023-protocol run, whose ``ncap_band`` is then None) and ``ncap_note``
+        (why there is no grid; None with one).
 
     Raises
     ------
@@ -435,6 +441,11 @@ def verdict(metrics: Mapping[str, Any]) -> dict:
         reduction_kph = float("nan")
     if math.isnan(reduction_kph):
         reduction_kph = ego_speed_kph - impact_kph
+    # the protocol decides the Euro NCAP grid (twin/scenarios/ncap/protocol.py): a 2023 file (Overlap,
+    # Scenario_ID "CPNA-25") gets no band and a note; FMVSS 127 / UN R152 judge its test ("CPNA") as any other
+    protocol = protocol_of(metrics)
+    grid, note = ncap_grid(protocol)
+    test = test_code(scenario_id)
     return {
         "scenario_id": scenario_id,
         "lighting": lighting,
@@ -445,7 +456,11 @@ def verdict(metrics: Mapping[str, Any]) -> dict:
         "impact_speed_kph": round(impact_kph, 6),
         "speed_reduction_kph": round(reduction_kph, 6),
         "ncap_grid_speed_kph": grid_speed_kph(ego_speed_kph),
-        "ncap_band": ncap_band(scenario_id, lighting, ego_speed_kph, impact_kph),
-        "fmvss127": fmvss127_verdict(scenario_id, lighting, ego_speed_kph, location_pct, collision),
-        "r152": r152_verdict(scenario_id, lighting, ego_speed_kph, location_pct, impact_kph),
+        "ncap_band": ncap_band(scenario_id, lighting, ego_speed_kph, impact_kph) if grid is not None else None,
+        "fmvss127": fmvss127_verdict(test, lighting, ego_speed_kph, location_pct, collision),
+        "r152": r152_verdict(test, lighting, ego_speed_kph, location_pct, impact_kph),
+        "protocol": protocol,
+        "test": test,
+        "ncap_grid": grid,
+        "ncap_note": note,
     }

@@ -33,6 +33,7 @@ from lxml import etree
 
 from twin.scenarios.ncap.errors import ScenarioError, at, read_xml_root
 from twin.scenarios.ncap.expr import ExpressionError, resolve
+from twin.scenarios.ncap.protocol import detect_protocol, impact_location
 from twin.scenarios.ncap.xodr import RoadLayout, read_xodr
 
 MKZ_XML = Path(__file__).resolve().parents[3] / "assets" / "mjcf" / "lincoln_mkz" / "mkz.xml"
@@ -325,6 +326,14 @@ class Scenario:
     ego: EgoGeometry
     pedestrian: str = ""
     """Name of the entity the twin moves as its pedestrian."""
+    protocol: str = "unknown"
+    """``euro-ncap-2023`` / ``euro-ncap-2026`` / ``unknown`` (:func:`twin.scenarios.ncap.protocol.detect_protocol`)."""
+    protocol_evidence: str = ""
+    """Which rule decided :attr:`protocol`."""
+    impact_location_pct: float = 50.0
+    """The file's impact location, % of the car's width (``ImpactLocation``, ``Overlap`` or ``Scenario_ID``)."""
+    impact_location_source: str = "default"
+    """Where :attr:`impact_location_pct` came from (:func:`twin.scenarios.ncap.protocol.impact_location`)."""
 
     @property
     def scenario_id(self) -> str:
@@ -714,6 +723,7 @@ def load_scenario(path: Path, params: Mapping[str, object] | None = None,
     overrides = {n: getattr(ego, f) for n, f in EGO_SUBSTITUTES.items() if n in names}
     overrides.update(params)
     values = evaluate_parameters(decls, overrides, path)
+    location = impact_location(values, names, path)
     var_el = root.find("VariableDeclarations")
     variables = _variables(var_el, path) if var_el is not None else {}
     cat_dirs = {}
@@ -831,8 +841,9 @@ def load_scenario(path: Path, params: Mapping[str, object] | None = None,
     for n, e in entities.items():
         if e.kind == "vehicle" and n in movers:
             raise ScenarioError(f"vehicle {n!r} moves: the twin's other vehicles are parked (static)", path)
+    protocol = detect_protocol(root, path, names, values.get("Scenario_ID"))
     return Scenario(path, values, decls, variables, road, entities, poses["Ego"], ego_speed, poses, trajectories,
-                    events, stop, sun, ego, candidates[0])
+                    events, stop, sun, ego, candidates[0], *protocol, *location)
 
 
 def _kids_header(header) -> None:
