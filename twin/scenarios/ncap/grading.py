@@ -38,6 +38,7 @@ import sys
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional
 
+from twin.scenarios.ncap.protocol import not_graded
 from twin.scenarios.ncap.verdicts import PEDESTRIAN_TESTS, verdict
 
 PREDICTION_SHEET = "FC - Ped & Cyc pred."
@@ -218,7 +219,8 @@ def grade(results_rows: list, workdir: Path, seed: int = 0) -> dict:
         (counts); ``tests_claimed``; ``pedestrian_cyclist_score`` and ``_max`` (the Frontal
         Collisions - Pedestrian & cyclist stage score); ``test_scores`` (stage element/subelement
         rows), ``category_scores`` and ``scenario_scores`` (``{scenario: {layer: [score, max]}}``
-        for our tests).
+        for our tests); ``not_graded`` (``{protocol: runs}`` left out: a protocol without a Euro NCAP grid
+        here, e.g. the 2023 files, :mod:`twin.scenarios.ncap.protocol`).
 
     Raises
     ------
@@ -291,4 +293,5 @@ def grade(results_rows: list, workdir: Path, seed: int = 0) -> dict:
         "test_scores": test_scores,
         "category_scores": category_scores,
         "scenario_scores": scenario_scores,
+        "not_graded": not_graded(results_rows),
     }

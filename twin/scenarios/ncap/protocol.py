@@ -86,7 +86,7 @@ def scenario_id_location(scenario_id: Any) -> Optional[float]:
     return float(m.group(1)) if m else None
 
 
-def test_code(scenario_id: Any) -> str:
+def base_test(scenario_id: Any) -> str:
     """The test a ``Scenario_ID`` names without its impact-location suffix (``CPNA-25`` → ``CPNA``), upper case."""
     text = str(scenario_id).strip().upper()
     return text.rsplit("-", 1)[0] if scenario_id_location(text) is not None else text
@@ -198,3 +198,23 @@ def ncap_grid(protocol: str) -> tuple[Optional[str], Optional[str]]:
     if grid is not None:
         return grid, None
     return None, NO_GRID_NOTE_2023 if protocol == EURO_NCAP_2023 else f"protocol {protocol!r}: no Euro NCAP grid"
+
+
+def not_graded(rows: Iterable[Mapping[str, Any]]) -> dict:
+    """How many runs (metrics or sweep rows) follow a protocol without a Euro NCAP grid here: {protocol: count}
+    (empty when every run is on the 2026 grid's protocol)."""
+    counts: dict = {}
+    for row in rows:
+        p = protocol_of(row)
+        if NCAP_GRIDS.get(p) is None:
+            counts[p] = counts.get(p, 0) + 1
+    return counts
+
+
+def not_graded_text(counts: Mapping[str, int]) -> str:
+    """One sentence for reports: which runs were left out of the Euro NCAP score and why ('' for none)."""
+    if not counts:
+        return ""
+    runs = ", ".join(f"{n} {p} run{'s' if n != 1 else ''}" for p, n in sorted(counts.items()))
+    return (f"{runs} not graded: no Euro NCAP grid applies to that protocol here (the calculator is the 2026 "
+            f"one); they are not in the score or the colour grids")

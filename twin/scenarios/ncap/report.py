@@ -14,6 +14,7 @@ import io
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
+from twin.scenarios.ncap.protocol import not_graded, not_graded_text
 from twin.scenarios.ncap.verdicts import PEDESTRIAN_TESTS, verdict
 
 LIGHTINGS = ("Sunny", "Night")
@@ -130,6 +131,9 @@ def build_html(results_rows: list, grading: Optional[Mapping[str, Any]]) -> str:
              ".grids img{margin:4px;vertical-align:top}</style></head><body>",
              "<h1>Euro NCAP 2026 pedestrian AEB: 2017 Lincoln MKZ digital twin</h1>",
              f"<p>{len(verdicts)} runs.</p>", "<h2>Euro NCAP rating calculator</h2>"]
+    skipped = not_graded_text(not_graded(results_rows))
+    if skipped:
+        parts.insert(-1, f"<p><b>{html.escape(skipped)}.</b></p>")
     if grading:
         parts.append(f"<p>{html.escape(str(grading.get('calculator')))} {html.escape(str(grading.get('calculator_version')))}: "
                      f"Frontal Collisions, Pedestrian &amp; cyclist score <b>{_fmt(grading.get('pedestrian_cyclist_score'))}</b>"
@@ -214,12 +218,17 @@ def grade_and_report(folders, out: Path, seed: int = 0) -> str:
     from twin.scenarios.ncap.grading import grade
     out = Path(out)
     rows = sweep_rows(folders)
+    skipped = not_graded(rows)
     try:
-        grading = grade(rows, out / "grading", seed=seed)
-        score = (f"Euro NCAP calculator: pedestrian & cyclist {grading['pedestrian_cyclist_score']:g} of "
-                 f"{grading['pedestrian_cyclist_max']:g} points")
+        if rows and sum(skipped.values()) == len(rows):   # e.g. only 2023-protocol runs: no score to give
+            grading, score = None, "Euro NCAP calculator not run"
+        else:
+            grading = grade(rows, out / "grading", seed=seed)
+            score = (f"Euro NCAP calculator: pedestrian & cyclist {grading['pedestrian_cyclist_score']:g} of "
+                     f"{grading['pedestrian_cyclist_max']:g} points")
     except Exception as err:  # noqa: BLE001 - the sweep's results stand without the calculator
         grading = None
         score = f"Euro NCAP calculator failed ({type(err).__name__}: {' '.join(str(err).split())[:200]})"
     write_report(rows, grading, out / "report.html")
-    return f"{score}; {len(rows)} runs graded; written {out / 'report.html'}"
+    left = f" ({not_graded_text(skipped)})" if skipped else ""
+    return f"{score}; {len(rows) - sum(skipped.values())} runs graded{left}; written {out / 'report.html'}"

@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, Optional
 
-from twin.scenarios.ncap.protocol import ncap_grid, protocol_of, test_code
+from twin.scenarios.ncap.protocol import base_test, ncap_grid, protocol_of
 
 KPH_PER_MPS = 3.6
 
@@ -445,7 +445,7 @@ def verdict(metrics: Mapping[str, Any]) -> dict:
     # Scenario_ID "CPNA-25") gets no band and a note; FMVSS 127 / UN R152 judge its test ("CPNA") as any other
     protocol = protocol_of(metrics)
     grid, note = ncap_grid(protocol)
-    test = test_code(scenario_id)
+    test = base_test(scenario_id)
     return {
         "scenario_id": scenario_id,
         "lighting": lighting,
