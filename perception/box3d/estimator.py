@@ -44,6 +44,7 @@ from perception.box3d.solver import (
 from perception.camera_model import PinholeCamera
 from perception.errors import WeightsError
 from perception.box3d.multibin import MultiBin
+from perception.model_info import ModelInfo, file_sha256
 
 FORMAT_TAG = "mkz-box3d/1"
 """Format tag of :class:`Box3DEstimator` weights files."""
@@ -126,6 +127,8 @@ class Box3DEstimator:
         Re-solves with the ray through the solved centre (≥ 0).
     truncation_margin_px : float
         Distance from the image border below which a box side counts as cut, px.
+    info : ModelInfo or None
+        The weights file it was read from (set by :meth:`load`; ``None`` for an estimator built in memory).
     """
 
     net: Box3DNet
@@ -136,6 +139,7 @@ class Box3DEstimator:
     horizontal: str = "sides"
     refine_iters: int = 1
     truncation_margin_px: float = 2.0
+    info: ModelInfo | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         if not isinstance(self.net, Box3DNet):
@@ -236,6 +240,8 @@ class Box3DEstimator:
         except (TypeError, ValueError, KeyError, RuntimeError) as exc:
             raise WeightsError(f"3D box weights {path}: does not describe a valid network "
                                f"({type(exc).__name__}: {str(exc)[:300]})") from exc
+        est.info = ModelInfo(role="box3d", path=str(path.resolve()), sha256=file_sha256(path), family="twin-box3d",
+                             input_hw_px=est.crop_hw_px, class_name=est.class_name, class_index=-1)
         return est
 
     def copy(self) -> Box3DEstimator:
@@ -274,32 +280,16 @@ class Box3DEstimator:
         return dims, alpha, prob
 
     def solve(self, box_px, dims_hwl_m, alpha_rad: float, camera: PinholeCamera) -> tuple:
-        """Place one box given its dimensions and observation angle.
+        """Place one box given its dimensions and observation angle (:func:`solve_box` with this estimator's
+        run-time options).
 
         Returns
         -------
         tuple
             ``(TranslationSolution, rotation_y_rad, truncated)``.
         """
-        box = np.asarray(box_px, dtype=float)
-        cut = truncated_sides(box, camera.width_px, camera.height_px, self.truncation_margin_px)
-        K, P = camera.K, camera.P
-        if cut.any():
-            keep = ~cut
-            ok = keep.sum() >= 3 and (keep[0] or keep[2]) and (keep[1] or keep[3])
-            kw = {"sides_used": keep if ok else None, "horizontal": "sides"}
-        else:
-            kw = {"horizontal": self.horizontal}
-        ray = theta_ray_rad(0.5 * (box[0] + box[2]), K)
-        ry = global_yaw_rad(alpha_rad, ray)
-        sol = solve_translation(box, dims_hwl_m, ry, P, **kw)
-        for _ in range(self.refine_iters):
-            if not math.isfinite(sol.residual_px) or sol.center_cam_m[2] <= 0:
-                break
-            ray = math.atan2(sol.center_cam_m[0], sol.center_cam_m[2])
-            ry = global_yaw_rad(alpha_rad, ray)
-            sol = solve_translation(box, dims_hwl_m, ry, P, **kw)
-        return sol, ry, bool(cut.any())
+        return solve_box(box_px, dims_hwl_m, alpha_rad, camera, horizontal=self.horizontal,
+                         refine_iters=self.refine_iters, truncation_margin_px=self.truncation_margin_px)
 
     def estimate(self, rgb: np.ndarray, boxes: np.ndarray, camera: PinholeCamera) -> list[Box3D]:
         """3D boxes of the 2D boxes in one frame.
@@ -318,23 +308,110 @@ class Box3DEstimator:
         list of Box3D
             One per box, in order.
         """
-        img = np.asarray(rgb)
-        if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-            raise ValueError(f"rgb: expected an H×W×3 uint8 image, got shape {img.shape} dtype {img.dtype}")
-        if img.shape[:2] != (camera.height_px, camera.width_px):
-            raise ValueError(f"rgb: size {img.shape[1]}×{img.shape[0]} px does not match the camera's "
-                             f"{camera.width_px}×{camera.height_px} px")
-        b = np.asarray(boxes, dtype=float)
-        if b.size == 0:
+        img, b = check_frame_and_boxes(rgb, boxes, camera)
+        if len(b) == 0:
             return []
-        if b.ndim != 2 or b.shape[1] != 4:
-            raise ValueError(f"boxes: expected shape (N, 4) xyxy px, got {b.shape}")
-        if not np.all(np.isfinite(b)) or np.any(b[:, 2] <= b[:, 0]) or np.any(b[:, 3] <= b[:, 1]):
-            raise ValueError("boxes: allowed finite xyxy boxes with x_max > x_min and y_max > y_min")
         dims, alpha, prob = self.predict_crops(crop_boxes(img, b, self.crop_hw_px))
         out = []
         for i in range(len(b)):
-            sol, ry, cut = self.solve(b[i], dims[i], float(alpha[i]), camera)
-            out.append(Box3D(b[i].copy(), dims[i].copy(), float(alpha[i]), float(ry), sol.center_cam_m,
-                             sol.distance_m, sol.depth_m, cut, sol.residual_px, float(prob[i])))
+            solved = self.solve(b[i], dims[i], float(alpha[i]), camera)
+            out.append(box3d_from_prediction(b[i], dims[i], float(alpha[i]), float(prob[i]), *solved))
         return out
+
+
+# ---------------------------------------------------------------- shared by every 3D-box estimator
+def check_frame_and_boxes(rgb, boxes, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Validate one frame and its 2D boxes (the input of every estimator's ``estimate``).
+
+    Parameters
+    ----------
+    rgb : numpy.ndarray, shape (H, W, 3), uint8
+        The frame, of the camera's size.
+    boxes : array_like, shape (N, 4)
+        ``(x_min, y_min, x_max, y_max)``, px.
+    camera : PinholeCamera
+
+    Returns
+    -------
+    img : numpy.ndarray, shape (H, W, 3), uint8
+    boxes_px : numpy.ndarray, shape (N, 4), float
+        ``(0, 4)`` when there are no boxes.
+
+    Raises
+    ------
+    ValueError
+        Wrong image shape or dtype, image size other than the camera's, malformed or empty-area boxes.
+    """
+    img = np.asarray(rgb)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        raise ValueError(f"rgb: expected an H×W×3 uint8 image, got shape {img.shape} dtype {img.dtype}")
+    if img.shape[:2] != (camera.height_px, camera.width_px):
+        raise ValueError(f"rgb: size {img.shape[1]}×{img.shape[0]} px does not match the camera's "
+                         f"{camera.width_px}×{camera.height_px} px")
+    b = np.asarray(boxes, dtype=float)
+    if b.size == 0:
+        return img, np.zeros((0, 4))
+    if b.ndim != 2 or b.shape[1] != 4:
+        raise ValueError(f"boxes: expected shape (N, 4) xyxy px, got {b.shape}")
+    if not np.all(np.isfinite(b)) or np.any(b[:, 2] <= b[:, 0]) or np.any(b[:, 3] <= b[:, 1]):
+        raise ValueError("boxes: allowed finite xyxy boxes with x_max > x_min and y_max > y_min")
+    return img, b
+
+
+def solve_box(box_px, dims_hwl_m, alpha_rad: float, camera: PinholeCamera, horizontal: str = "sides",
+              refine_iters: int = 1, truncation_margin_px: float = 2.0) -> tuple:
+    """Place one box from its 2D box, dimensions and observation angle (the path every estimator uses).
+
+    The global yaw is ``alpha + theta_ray`` with ``theta_ray`` first through the 2D box's centre column
+    (:func:`perception.box3d.solver.theta_ray_rad`, principal point ``cx``), then ``refine_iters`` times
+    through the solved centre; each time :func:`perception.box3d.solver.solve_translation` places the box.
+    Sides within ``truncation_margin_px`` of the image border are dropped when three usable sides remain.
+
+    Parameters
+    ----------
+    box_px : array_like, shape (4,)
+        ``(x_min, y_min, x_max, y_max)``, px.
+    dims_hwl_m : array_like, shape (3,)
+        Height, width, length, m.
+    alpha_rad : float
+        Observation angle, rad.
+    camera : PinholeCamera
+    horizontal : {"sides", "center"}
+        Solver variant for untruncated boxes.
+    refine_iters : int
+        Re-solves with the ray through the solved centre.
+    truncation_margin_px : float
+        Distance from the image border below which a side counts as cut, px.
+
+    Returns
+    -------
+    tuple
+        ``(TranslationSolution, rotation_y_rad, truncated)``.
+    """
+    box = np.asarray(box_px, dtype=float)
+    cut = truncated_sides(box, camera.width_px, camera.height_px, truncation_margin_px)
+    K, P = camera.K, camera.P
+    if cut.any():
+        keep = ~cut
+        ok = keep.sum() >= 3 and (keep[0] or keep[2]) and (keep[1] or keep[3])
+        kw = {"sides_used": keep if ok else None, "horizontal": "sides"}
+    else:
+        kw = {"horizontal": horizontal}
+    ray = theta_ray_rad(0.5 * (box[0] + box[2]), K)
+    ry = global_yaw_rad(alpha_rad, ray)
+    sol = solve_translation(box, dims_hwl_m, ry, P, **kw)
+    for _ in range(refine_iters):
+        if not math.isfinite(sol.residual_px) or sol.center_cam_m[2] <= 0:
+            break
+        ray = math.atan2(sol.center_cam_m[0], sol.center_cam_m[2])
+        ry = global_yaw_rad(alpha_rad, ray)
+        sol = solve_translation(box, dims_hwl_m, ry, P, **kw)
+    return sol, ry, bool(cut.any())
+
+
+def box3d_from_prediction(box_px, dims_hwl_m, alpha_rad: float, bin_confidence: float, solution,
+                          rotation_y_rad: float, truncated: bool) -> Box3D:
+    """A :class:`Box3D` from a network's prediction and :func:`solve_box`'s answer ``(solution, ry, cut)``."""
+    return Box3D(np.array(box_px, dtype=float), np.array(dims_hwl_m, dtype=float), float(alpha_rad),
+                 float(rotation_y_rad), solution.center_cam_m, solution.distance_m, solution.depth_m,
+                 bool(truncated), solution.residual_px, float(bin_confidence))
