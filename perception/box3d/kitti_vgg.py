@@ -261,6 +261,13 @@ def check_3dbbox_state_dict(state: dict, path) -> None:
                            + "; ".join(problems) + hint)
 
 
+def _all_finite(t: torch.Tensor) -> bool:
+    """Whether every value is finite: a finite sum proves it (NaN or ±inf would propagate); only when the sum
+    is not finite (NaN, inf, or an overflow of finite values) is each value checked (``isfinite`` is ~15×
+    slower than a sum on this CPU)."""
+    return bool(torch.isfinite(t.sum())) or bool(torch.isfinite(t).all())
+
+
 def net_from_checkpoint(blob, path) -> KittiVggNet:
     """The network of an already read checkpoint (see :func:`load_3dbbox_checkpoint`)."""
     where = f"3D-BoundingBox checkpoint {path}"
@@ -276,7 +283,7 @@ def net_from_checkpoint(blob, path) -> KittiVggNet:
         net = KittiVggNet(N_BINS)
     tensors = {k: (v.float() if v.is_floating_point() else v).contiguous() for k, v in state.items()}
     net.load_state_dict(tensors, strict=True, assign=True)
-    bad = [k for k, v in tensors.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    bad = [k for k, v in tensors.items() if v.is_floating_point() and not _all_finite(v)]
     if bad:
         raise WeightsError(f"{where}: non-finite values in {_fmt(bad)}")
     return net.eval()

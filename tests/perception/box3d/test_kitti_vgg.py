@@ -338,3 +338,11 @@ def test_estimate_decodes_as_the_repository_and_solves_with_the_project_solver(f
         sol, ry, cut = solve_box(boxes[i], b.dims_hwl_m, b.alpha_rad, CAM)   # the shared path, same answer
         np.testing.assert_allclose(b.center_cam_m, sol.center_cam_m, atol=1e-12)
         assert b.rotation_y_rad == pytest.approx(ry) and b.truncated == cut
+
+
+def test_non_finite_parameters_are_refused(tmp_path, layout_shapes):
+    state = _fake_state(layout_shapes)
+    state["dimension.3.weight"] = torch.full((), float("nan")).expand(512, 512)
+    path = _save(tmp_path / "nan.pkl", {"model_state_dict": state})
+    with pytest.raises(WeightsError, match="non-finite values in dimension.3.weight"):
+        load_3dbbox_checkpoint(path)
