@@ -160,7 +160,7 @@ def _grid(camera):
 @pytest.mark.parametrize("camera", sorted(CAMERAS))
 def test_both_methods_against_the_true_centre(camera):
     n = misses = 0
-    miss_err, miss_alpha_deg = [], []
+    miss_err = []
     for P, dims, center, ry, box, theta, alpha in _grid(camera):
         ours = solve_translation(box, dims, ry, P).center_cam_m
         assert np.linalg.norm(ours - center) < EXACT_M, (dims, center, math.degrees(ry))
@@ -174,7 +174,6 @@ def test_both_methods_against_the_true_centre(camera):
             assert err > MISS_M, (dims, center, math.degrees(ry), math.degrees(alpha), err)
             misses += 1
             miss_err.append(err)
-            miss_alpha_deg.append(math.degrees(alpha))
             off = min(abs(wrap_angle(alpha - k * math.pi / 2)) for k in range(4))
             assert math.degrees(off) < 30.0, (center, math.degrees(alpha))
             if center[2] >= 20.0:
