@@ -9,7 +9,9 @@
 * :func:`export_onnx` — an ``ultralytics`` ``.pt`` → a fixed-shape ONNX file.
 
 Images are ``(H, W, 3)`` uint8 **RGB**; boxes are original-image pixels (x right, y down).
-Only the person class is reported.
+Only one class is reported: "person" by default, or the class ``detector_class`` names (:func:`resolve_class`).
+Every detector carries a :class:`~perception.model_info.ModelInfo` as ``info`` (file, sha256, family, input
+size, class). :func:`perception.detection.families.open_detector` opens any supported weights family.
 """
 from __future__ import annotations
 
@@ -27,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from perception.errors import WeightsError
+from perception.model_info import ModelInfo, file_sha256
 from perception.detection.yolo_decode import (LAYOUT_YOLOV5, _check_image, decode, detect_layout, letterbox, nms,
                                     scale_boxes_back)
 
@@ -197,6 +200,106 @@ def person_index_from_names(names, source) -> int:
     return min(hits)
 
 
+def _names_dict(names) -> dict[int, str] | None:
+    if names is None:
+        return None
+    items = names.items() if isinstance(names, dict) else enumerate(names)
+    return {int(k): str(v) for k, v in items}
+
+
+def _parse_class_arg(detector_class):
+    """``None``, an int index, or a str: digits → index, else a name (stripped)."""
+    if detector_class is None:
+        return None
+    if isinstance(detector_class, bool) or not isinstance(detector_class, (int, np.integer, str)):
+        raise TypeError(f"detector_class={detector_class!r}: expected a class name (str) or index (int)")
+    if isinstance(detector_class, str):
+        text = detector_class.strip()
+        if not text:
+            raise ValueError(f"detector_class={detector_class!r}: empty class name")
+        return int(text) if text.isdigit() else text
+    return int(detector_class)
+
+
+def resolve_class(names, nc: int, detector_class=None, source="model") -> tuple[int, str]:
+    """The class a detector reports (the pedestrian class): ``(index, name)``.
+
+    Parameters
+    ----------
+    names : dict[int, str] or list[str] or None
+        The file's class names (``ultralytics`` metadata, ``model.names``, ONNX ``names`` metadata);
+        None where the file has none.
+    nc : int
+        Number of classes of the network's output.
+    detector_class : str or int, optional
+        A class name (case and surrounding blanks ignored) or an index (an int, or a str of digits).
+        Default: the class named "person"; else, for a one-class model, its single class; else, for a
+        model without names and 80 outputs, COCO index 0 ("person").
+    source : str or Path
+        The file (for the messages).
+
+    Returns
+    -------
+    index : int
+        In ``[0, nc - 1]``.
+    name : str
+        Its name in the file; without names, "person" for COCO index 0 of an 80-class model, else the
+        index as a string (as ``ultralytics`` names unnamed classes).
+
+    Raises
+    ------
+    WeightsError
+        No such class (the message lists the file's classes, shortened, or the allowed index range), or no
+        default class (names without "person" and more than one class; no names and ``nc`` not 1 or 80).
+    TypeError, ValueError
+        ``detector_class`` is neither a name nor an index.
+    """
+    nmap = _names_dict(names)
+    want = _parse_class_arg(detector_class)
+
+    def unnamed(i: int) -> str:
+        if nmap is not None and i in nmap:
+            return nmap[i]
+        return PERSON if (nmap is None and nc == 80 and i == COCO_PERSON_INDEX) else str(i)
+
+    if want is None:
+        if nmap is not None:
+            hits = [k for k, v in nmap.items() if v.strip().lower() == PERSON]
+            if hits:
+                return min(hits), nmap[min(hits)]
+            if nc == 1:
+                return 0, unnamed(0)
+            raise WeightsError(f"{source}: not a person detector — its classes {_short_names(nmap)} have no "
+                               "'person'; choose the pedestrian class with detector_class (a name or an index)")
+        if nc in (1, 80):
+            return 0, unnamed(0)
+        raise WeightsError(f"{source}: no class names and nc={nc} (not 1 or the 80 COCO classes); "
+                           f"choose the pedestrian class with detector_class (an index in [0, {nc - 1}])")
+    if isinstance(want, int):
+        if not 0 <= want < nc:
+            raise WeightsError(f"{source}: no class index {want}; the model has {nc} classes, allowed indices "
+                               f"[0, {nc - 1}]" + (f": {_short_names(nmap)}" if nmap else ""))
+        return want, unnamed(want)
+    if nmap is None:
+        raise WeightsError(f"{source}: has no class names, so detector_class={want!r} cannot be looked up; "
+                           f"give an index in [0, {nc - 1}]")
+    hits = [k for k, v in nmap.items() if v.strip().lower() == want.lower()]
+    if not hits:
+        raise WeightsError(f"{source}: no class named {want!r}; its classes are {_short_names(nmap)}")
+    return min(hits), nmap[min(hits)]
+
+
+def make_info(path, family: str, input_hw_px, class_name: str, class_index: int) -> ModelInfo:
+    """The :class:`ModelInfo` of a detector file (role "detector"; sha256 of the file's bytes)."""
+    p = Path(path).resolve()
+    return ModelInfo(role="detector", path=str(p), sha256=file_sha256(p), family=family,
+                     input_hw_px=tuple(input_hw_px), class_name=str(class_name), class_index=int(class_index))
+
+
+def _square(imgsz) -> tuple[int, int]:
+    return (imgsz, imgsz) if isinstance(imgsz, int) else tuple(imgsz)
+
+
 class PersonDetector(abc.ABC):
     """A 2D person detector.
 
@@ -212,6 +315,8 @@ class PersonDetector(abc.ABC):
         NMS IoU threshold in [0, 1].
     max_det : int
         At most this many boxes per image.
+    info : ModelInfo
+        The weights file as a run records it (set by each backend's constructor).
     """
 
     name: str
@@ -253,34 +358,50 @@ class PersonDetector(abc.ABC):
 
 
 class UltralyticsDetector(PersonDetector):
-    """``ultralytics.YOLO(weights).predict`` restricted to the person class.
+    """``ultralytics.YOLO(weights).predict`` restricted to one class (by default "person").
 
     Parameters
     ----------
     weights_path : str or Path
         An ``ultralytics`` detection checkpoint (``.pt``), or an ONNX file ``ultralytics`` exported.
-    imgsz : int
+    imgsz : int or None
         Long side of the network input, a multiple of 32 in [32, 4096]; ``predict`` letterboxes "rect"
-        (smallest stride-multiple padding) for ``.pt`` weights and to the fixed shape for ONNX.
+        (smallest stride-multiple padding) for ``.pt`` weights and to the fixed shape for ONNX. None: the
+        size the checkpoint was trained at (its ``train_args["imgsz"]``, when an int) else 416.
     conf, iou : float
         Score and NMS thresholds in [0, 1].
     device : str
         Torch device, e.g. ``"cpu"``, ``"cuda:0"``.
     max_det : int
         At most this many boxes per image.
+    detector_class : str or int, optional
+        The class to report (name or index, :func:`resolve_class`); default "person", or the single class
+        of a one-class model.
+
+    Attributes
+    ----------
+    person_index : int
+        Index of the reported class (kept under this name for the callers that predate ``detector_class``).
+    class_name : str
+        Its name.
+    train_imgsz : int or None
+        ``train_args["imgsz"]`` of the checkpoint, where it has one.
 
     Raises
     ------
     WeightsError
-        Missing, empty, corrupt or non-detection file, or one without a "person" class.
+        Missing, empty, corrupt or non-detection file, or no such class (without ``detector_class``: no
+        "person" class and more than one class).
     """
 
-    def __init__(self, weights_path, imgsz: int = DEFAULT_IMGSZ, conf: float = 0.25, iou: float = 0.45,
-                 device: str = "cpu", max_det: int = 300) -> None:
+    def __init__(self, weights_path, imgsz: int | None = DEFAULT_IMGSZ, conf: float = 0.25, iou: float = 0.45,
+                 device: str = "cpu", max_det: int = 300, detector_class=None) -> None:
         path = _weights_file(weights_path, (".pt", ".onnx"))
         if isinstance(imgsz, (tuple, list)):
             raise TypeError(f"imgsz={imgsz!r}: UltralyticsDetector takes one int (the long side)")
-        imgsz = _check_imgsz(imgsz)
+        want_train_size = imgsz is None
+        imgsz = DEFAULT_IMGSZ if imgsz is None else _check_imgsz(imgsz)
+        _parse_class_arg(detector_class)  # argument errors before the file is read
         if not isinstance(device, str) or not device:
             raise ValueError(f"device={device!r}: expected a torch device string such as 'cpu' or 'cuda:0'")
         super().__init__(f"ultralytics:{path.name}", imgsz, conf, iou, max_det)
@@ -302,7 +423,18 @@ class UltralyticsDetector(PersonDetector):
         if not names:
             raise WeightsError(f"{path}: the model carries no class names")
         self.names = dict(names)
-        self.person_index = person_index_from_names(self.names, path)
+        self.person_index, self.class_name = resolve_class(self.names, len(self.names), detector_class, path)
+        train_args = (getattr(self.model, "ckpt", None) or {}).get("train_args") or {}
+        size = train_args.get("imgsz") if isinstance(train_args, dict) else None
+        self.train_imgsz = size if isinstance(size, int) and not isinstance(size, bool) and 32 <= size <= 4096 \
+            and size % 32 == 0 else None
+        if want_train_size and self.train_imgsz is not None:
+            self.imgsz = self.train_imgsz
+        if path.suffix.lower() == ".onnx":
+            family, input_hw = "onnx-ultralytics", _onnx_input_hw(path) or _square(self.imgsz)
+        else:
+            family, input_hw = "ultralytics", _square(self.imgsz)
+        self.info = make_info(path, family, input_hw, self.class_name, self.person_index)
 
     def _detect(self, rgb: np.ndarray) -> list[Box2D]:
         bgr = np.ascontiguousarray(rgb[..., ::-1])  # ultralytics reads numpy arrays as OpenCV BGR
@@ -312,6 +444,21 @@ class UltralyticsDetector(PersonDetector):
         if boxes is None or len(boxes) == 0:
             return []
         return _boxes(boxes.xyxy.detach().cpu().numpy(), boxes.conf.detach().cpu().numpy())
+
+
+def _onnx_input_hw(path: Path) -> tuple[int, int] | None:
+    """Fixed (height, width) of an ONNX model's first input, or None when dynamic / unreadable."""
+    try:
+        import onnxruntime as ort
+        opts = ort.SessionOptions()
+        opts.log_severity_level = 3
+        shape = ort.InferenceSession(str(path), sess_options=opts,
+                                     providers=["CPUExecutionProvider"]).get_inputs()[0].shape
+    except Exception:  # ultralytics loaded it already; this is only for the record
+        return None
+    if len(shape) == 4 and all(isinstance(v, int) and v > 0 for v in shape[2:]):
+        return int(shape[2]), int(shape[3])
+    return None
 
 
 def _parse_names(text: str, path: Path):
@@ -349,6 +496,21 @@ class OnnxDetector(PersonDetector):
         onnxruntime intra-op threads (default: ``os.cpu_count()``).
     max_det : int
         At most this many boxes per image.
+    detector_class : str or int, optional
+        The class to report, by name or index (:func:`resolve_class`); the generalisation of
+        ``person_index`` (give one of the two). Default rule: "person", else a one-class model's class,
+        else COCO index 0 for an unnamed 80-class model.
+
+    Attributes
+    ----------
+    person_index : int
+        Index of the reported class (whatever its name).
+    class_name : str
+        Its name (the index as a string where the file has no names; "person" for an unnamed COCO model).
+    layout : str
+        :data:`~perception.detection.yolo_decode.LAYOUT_YOLOV5` or ``LAYOUT_ULTRALYTICS``.
+    family : str
+        ``"onnx-yolov5"`` or ``"onnx-ultralytics"`` (by the layout).
 
     Raises
     ------
@@ -364,7 +526,10 @@ class OnnxDetector(PersonDetector):
     """
 
     def __init__(self, onnx_path, imgsz=None, conf: float = 0.25, iou: float = 0.45, person_index: int | None = None,
-                 threads: int | None = None, max_det: int = 300) -> None:
+                 threads: int | None = None, max_det: int = 300, detector_class=None) -> None:
+        if person_index is not None and detector_class is not None:
+            raise ValueError(f"person_index={person_index!r} and detector_class={detector_class!r}: give one")
+        _parse_class_arg(detector_class)
         path = _weights_file(onnx_path, (".onnx",))
         threads = (os.cpu_count() or 1) if threads is None else _check_int("threads", threads, 1, 1024)
         if imgsz is not None:
@@ -431,15 +596,16 @@ class OnnxDetector(PersonDetector):
         except ValueError as e:
             raise WeightsError(f"{path}: output is not a YOLO detector's: {e}") from e
         self.nc = (shape[2] - 5) if self.layout == LAYOUT_YOLOV5 else (shape[1] - 4)
+        self.family = "onnx-yolov5" if self.layout == LAYOUT_YOLOV5 else "onnx-ultralytics"
         if person_index is not None:
             self.person_index = _check_int("person_index", person_index, 0, self.nc - 1)
-        elif self.names is not None:
-            self.person_index = person_index_from_names(self.names, path)
-        elif self.nc in (1, 80):
-            self.person_index = 0 if self.nc == 1 else COCO_PERSON_INDEX
-        else:
+            self.person_index, self.class_name = resolve_class(self.names, self.nc, self.person_index, path)
+        elif self.names is None and detector_class is None and self.nc not in (1, 80):
             raise WeightsError(f"{path}: no class names in the metadata and nc={self.nc} (not 1 or the 80 COCO "
-                               "classes); pass person_index")
+                               "classes); pass person_index or detector_class")
+        else:
+            self.person_index, self.class_name = resolve_class(self.names, self.nc, detector_class, path)
+        self.info = make_info(path, self.family, self._input_hw, self.class_name, self.person_index)
 
     def _run(self, blob: np.ndarray) -> np.ndarray:
         outs = self.session.run(None, {self._input_name: blob})
