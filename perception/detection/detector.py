@@ -152,6 +152,20 @@ def _weights_file(path, suffixes: tuple[str, ...]) -> Path:
     return p
 
 
+def existing_file(path) -> Path:
+    """The absolute path of an existing, non-empty regular file (any suffix), or WeightsError."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"weights path: expected str or os.PathLike, got {type(path).__name__}")
+    p = Path(path).expanduser().resolve()
+    if not p.exists():
+        raise WeightsError(f"{p}: weights file does not exist")
+    if not p.is_file():
+        raise WeightsError(f"{p}: not a regular file")
+    if p.stat().st_size == 0:
+        raise WeightsError(f"{p}: weights file is empty")
+    return p
+
+
 def _check_torch_file(p: Path) -> None:
     """Cheap structural check of a ``.pt`` before torch unpickles it (no torch import).
 
