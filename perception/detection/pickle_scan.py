@@ -53,6 +53,7 @@ DATA_GLOBALS = {
     "collections": ("OrderedDict", "defaultdict"),
     "builtins": ("set", "frozenset", "slice", "complex", "object", "bytearray"),
     "copyreg": ("_reconstructor",),
+    "_codecs": ("encode",),  # protocol 2 writes bytes (e.g. a numpy scalar's) as encode(str, "latin1")
     "numpy": ("dtype", "ndarray"),
     "numpy.core.multiarray": ("scalar", "_reconstruct"),
     "numpy._core.multiarray": ("scalar", "_reconstruct"),
