@@ -65,7 +65,8 @@ ULTRA_CHILD = textwrap.dedent(r'''
     import torch
     from ultralytics import YOLO
     from ultralytics.nn.tasks import DetectionModel
-    from perception.detection.detector import export_onnx
+    from perception.detection.detector import OnnxDetector, export_onnx
+    from perception.detection.yolo_decode import decode, letterbox
     from perception.detection.families import open_detector, sniff_family
     from perception.errors import WeightsError
 
@@ -79,7 +80,10 @@ ULTRA_CHILD = textwrap.dedent(r'''
         net = DetectionModel("yolov8n.yaml", nc=nc, verbose=False)
         head = net.model[-1]
         last = {id(seq[-1]) for seq in list(head.cv2) + list(head.cv3)}
+        dfl = getattr(getattr(head, "dfl", None), "conv", None)  # fixed 0..15 bin weights: keep them
         for m in net.modules():  # responsive random weights (see test_detector.py)
+            if m is dfl:
+                continue
             if isinstance(m, torch.nn.Conv2d):
                 if id(m) in last:
                     torch.nn.init.normal_(m.weight, std=0.05)
@@ -93,8 +97,9 @@ ULTRA_CHILD = textwrap.dedent(r'''
             g = torch.Generator().manual_seed(1)
             for _ in range(2):
                 net(torch.rand(4, 3, 128, 128, generator=g))
-            for seq in head.cv3:  # class biases up to give boxes above 0.25 on most images
-                seq[-1].bias.fill_(-1.0)
+            for seq in head.cv2:  # distance bins biased low: boxes a few strides wide, not the whole image
+                seq[-1].weight.mul_(4.0)
+                seq[-1].bias.copy_((-0.5 * torch.arange(head.reg_max, dtype=torch.float32)).repeat(4))
         net.eval()
         net.names, net.args, net.task = names, yolo.model.args, "detect"
         yolo.model = net
@@ -113,16 +118,32 @@ ULTRA_CHILD = textwrap.dedent(r'''
 
     frames = json.loads(sys.argv[2])
     images = [np.random.default_rng(seed).integers(0, 256, tuple(hw) + (3,), dtype=np.uint8) for seed, hw in frames]
-    def boxes(det, conf):
-        det.conf = conf
-        return [[[b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px, b.score] for b in det.detect(im)] for im in images]
+    def pick_conf(det, img, k=8):
+        """A threshold between two well-separated raw scores with about k boxes above it."""
+        lb, _ = letterbox(img, det._input_hw, auto=False)
+        _, s = decode(det._run((lb.transpose(2, 0, 1)[None] / 255.0).astype(np.float32)), 0.0, det.person_index,
+                      layout=det.layout)
+        s = np.sort(s)[::-1]
+        for i in range(k, len(s) - 1):
+            if s[i] - s[i + 1] > 1e-3:
+                return float((s[i] + s[i + 1]) / 2)
+        raise RuntimeError("no score gap")
 
-    confs = json.loads(sys.argv[3])
+    ref = OnnxDetector(tmp / "walker.onnx", detector_class="walker")
+    confs = [pick_conf(ref, im) for im in images]
+    res["confs"] = confs
+
+    def boxes(det):
+        out = []
+        for im, conf in zip(images, confs):
+            det.conf = conf
+            out.append([[b.x_min_px, b.y_min_px, b.x_max_px, b.y_max_px, b.score] for b in det.detect(im)])
+        return out
+
     pt = open_detector(walker, detector_class="walker")
-    res["walker_pt"] = {"info": pt.info.as_dict(), "imgsz": pt.imgsz, "family": pt.info.family,
-                        "boxes": boxes(pt, confs["walker"])}
+    res["walker_pt"] = {"info": pt.info.as_dict(), "imgsz": pt.imgsz, "family": pt.info.family, "boxes": boxes(pt)}
     ul_onnx = open_detector(tmp / "walker.onnx", detector_class=1, backend="ultralytics", imgsz=IMGSZ)
-    res["walker_onnx_ultralytics"] = {"info": ul_onnx.info.as_dict(), "boxes": boxes(ul_onnx, confs["walker"])}
+    res["walker_onnx_ultralytics"] = {"info": ul_onnx.info.as_dict(), "boxes": boxes(ul_onnx)}
     single_pt = open_detector(single)
     res["single_pt"] = {"info": single_pt.info.as_dict(), "imgsz": single_pt.imgsz}
     shipped = open_detector(Path(sys.argv[4]))
@@ -165,8 +186,8 @@ def ultra(tmp_path_factory):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
                YOLO_CONFIG_DIR=str(tmp / "cfg"), OMP_NUM_THREADS="1")
     frames = SQUARE_FRAMES
-    proc = subprocess.run([sys.executable, "-c", ULTRA_CHILD, str(tmp), json.dumps(frames),
-                           json.dumps({"walker": 0.25}), str(REPO / "assets/weights/yolov5n_person.pt")],
+    proc = subprocess.run([sys.executable, "-c", ULTRA_CHILD, str(tmp), json.dumps(frames), "",
+                           str(REPO / "assets/weights/yolov5n_person.pt")],
                           capture_output=True, text=True, cwd=REPO, env=env, timeout=900, check=False)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     assert proc.returncode == 0 and lines, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -282,16 +303,15 @@ def test_ultralytics_families_and_info(ultra):
 @pytest.mark.slow
 def test_ultralytics_pt_and_onnx_give_the_same_boxes(ultra):
     tmp, r = ultra
-    onnx = open_detector(tmp / "walker.onnx", detector_class="walker", conf=0.25)
+    onnx = open_detector(tmp / "walker.onnx", detector_class="walker")
     _check_info(onnx, tmp / "walker.onnx", "onnx-ultralytics", (IMGSZ, IMGSZ), "walker", 1)
     images = _images(SQUARE_FRAMES)
-    n = 0
-    for img, pt_rows, ul_rows in zip(images, r["walker_pt"]["boxes"], r["walker_onnx_ultralytics"]["boxes"]):
+    for img, conf, pt_rows, ul_rows in zip(images, r["confs"], r["walker_pt"]["boxes"],
+                                           r["walker_onnx_ultralytics"]["boxes"]):
+        onnx.conf = conf
         ours = onnx.detect(img)
-        _assert_same(_as_boxes(pt_rows), ours, min_boxes=0)
-        _assert_same(_as_boxes(ul_rows), ours, min_boxes=0)
-        n += len(ours)
-    assert n >= 3
+        _assert_same(_as_boxes(pt_rows), ours, min_boxes=2)
+        _assert_same(_as_boxes(ul_rows), ours, min_boxes=2)
 
 
 @pytest.mark.slow
