@@ -288,7 +288,11 @@ def load_checkpoint(path, fuse: bool = True):
         model.save = sorted({int(j) % len(layers) for layer in layers
                              for j in ([layer.f] if isinstance(layer.f, int) else layer.f) if j != -1})
     head = layers[-1]
-    head.stride = torch.as_tensor(head.stride if head.stride is not None else model.stride).float().reshape(-1)
+    stride = getattr(head, "stride", None)
+    stride = getattr(model, "stride", None) if stride is None else stride
+    if stride is None or not hasattr(head, "anchors") or not hasattr(head, "m") or not hasattr(head, "nc"):
+        raise WeightsError(f"{p}: the Detect head lacks stride / anchors / m / nc")
+    head.stride = torch.as_tensor(stride).float().reshape(-1)
     model.float().eval().requires_grad_(False)
     for m in model.modules():
         if isinstance(m, nn.Upsample) and not hasattr(m, "recompute_scale_factor"):
