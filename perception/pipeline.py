@@ -21,6 +21,12 @@ STAGES = ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms")
 """Per-frame timing keys of :class:`FrameResult`."""
 
 
+def usable_boxes(boxes: list) -> list:
+    """The boxes with a positive width and height (px): any detector may return a box collapsed to a line
+    where it clips at the image border, and such a box can be neither cropped nor ranged."""
+    return [b for b in boxes if b.width_px > 0.0 and b.height_px > 0.0]
+
+
 @dataclass(frozen=True)
 class Observation:
     """One detected pedestrian in one frame.
@@ -143,7 +149,7 @@ class PerceptionPipeline:
             raise ValueError(f"stamp_s={stamp_s!r}: must be finite")
         ego = ego or EgoPose(0.0, 0.0, 0.0, 0.0)
         t0 = time.perf_counter()
-        boxes = self.detector.detect(rgb)
+        boxes = usable_boxes(self.detector.detect(rgb))
         t1 = time.perf_counter()
         obs, box3d_ms, ranging_ms = self.observe(rgb, boxes)
         t2 = time.perf_counter()

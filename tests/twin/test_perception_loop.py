@@ -86,10 +86,10 @@ def test_eval_perception_refuses_bad_options_and_writes_nothing(tmp_path, args, 
 def test_eval_perception_refuses_missing_and_corrupt_weights(tmp_path):
     bad = tmp_path / "corrupt.pt"
     bad.write_bytes(b"\x80\x04 not a checkpoint")
-    for path, code in ((tmp_path / "missing.pt", 2), (bad, 1)):   # a missing file is a usage error
+    for path, code in ((tmp_path / "missing.pt", 2), (bad, 2)):   # both refused naming --detector, exit 2
         out = tmp_path / "eval"
         res = _run(["eval-perception", "--out", str(out), "--detector", str(path)])
-        assert res.exit_code == code and path.name in res.output, res.output
+        assert res.exit_code == code and path.name in res.output and "--detector" in res.output, res.output
         assert not out.exists()
 
 

@@ -699,10 +699,10 @@ class ClassSpec(Text):
 
 
 class Box3dFile(InputPath):
-    """``--box3d``: an existing, non-empty ``.pt`` file (the project's format or 3D-BoundingBox's)."""
+    """``--box3d``: an existing, non-empty ``.pt``, ``.pth`` or ``.pkl`` file (the project's format, or 3D-BoundingBox's ``epoch_N.pkl``)."""
 
     def __init__(self) -> None:
-        super().__init__(suffixes=(".pt", ".pth"))
+        super().__init__(suffixes=(".pt", ".pth", ".pkl"))
 
     def convert(self, value, param, ctx):  # noqa: D102
         path = super().convert(value, param, ctx)

@@ -118,10 +118,12 @@ def _load_detector(choice: ModelChoice, frame_hw):
     try:
         return open_detector(choice.detector, detector_class=cls)
     except WeightsError as err:
-        msg = str(err)
-        option = "--detector-class" if cls is not None and "class" in msg.lower() and "no such" in msg.lower() \
-            else "--detector"
-        raise ModelOptionError(option, cls if option == "--detector-class" else choice.detector, msg) from None
+        msg = str(err).replace("detector_class", "--detector-class")
+        about_class = cls is not None and ("no class" in msg or "--detector-class" in msg)
+        raise ModelOptionError("--detector-class" if about_class else "--detector",
+                               cls if about_class else choice.detector, msg) from None
+    except (TypeError, ValueError) as err:     # a class argument that is neither a name nor an index
+        raise ModelOptionError("--detector-class", cls, str(err)) from None
 
 
 def _load_box3d(choice: ModelChoice):
