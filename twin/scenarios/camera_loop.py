@@ -96,6 +96,9 @@ class CameraLoop:
         self._writer = None
         self.recorder = None
         """A :class:`~twin.record.recorder.Recorder` that gets every frame (set by the run; None: none)."""
+        self.frame_listeners: list = []
+        """Callables ``fn(record, labels)`` called after each frame (``labels``: the frame's ground-truth
+        pedestrian labels, None without ground truth), e.g. the false-activation attribution."""
         if video_path is not None:
             self._writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), params.rate_hz,
                                            (rig.width_px, rig.height_px))
@@ -157,6 +160,8 @@ class CameraLoop:
             "aeb_curvature_1pm": rec.curvature_1pm if rec.curvature_1pm is not None else math.nan,
             **rec.result.timings_ms,
         })
+        for listener in self.frame_listeners:
+            listener(rec, labels)
         if self._writer is not None:
             self._writer.write(self._annotate(rec, gt_box, true_gap))
         if self.recorder is not None:

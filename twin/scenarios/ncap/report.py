@@ -4,6 +4,13 @@ The page holds no external reference: every figure is a matplotlib PNG inlined a
 URI and the style sheet is inline. For each test (CPNA, CPFA, CPNCO, CPLA) and lighting (day, night)
 there is one grid as Euro NCAP draws it, ego speed in rows and impact location in columns, each cell
 in its band colour with the impact speed [km/h] written in it (cells not run are left white).
+
+False activations (:mod:`twin.scenarios.false_activation`): a cell with a run that braked for something other
+than the pedestrian is hatched, outlined in thick black and marked "FA", with a tooltip (an image map) naming
+the time and cause, so a green cell reached through a false activation never looks like a plain green cell;
+the score paragraph states the count of false activations beside the score, and a table lists them. Runs
+with the pedestrian removed (``--no-vru``) are no tests: they are counted ("false activations with no VRU:
+n of m runs") and listed, never drawn in the grids nor graded.
 """
 
 from __future__ import annotations
@@ -48,7 +55,8 @@ def _band_rgb() -> dict:
     return {color.value: rgb for color, rgb in common.PREDICTION_COLOR_MAP.items()}
 
 
-def _grid_png(scenario_id: str, lighting: str, cells: Mapping[tuple, dict], speeds: list) -> bytes:
+def _grid_png(scenario_id: str, lighting: str, cells: Mapping[tuple, dict], speeds: list,
+              flagged: Optional[Mapping[tuple, list]] = None, areas: Optional[list] = None) -> bytes:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -64,7 +72,13 @@ def _grid_png(scenario_id: str, lighting: str, cells: Mapping[tuple, dict], spee
             v = cells.get((scenario_id, lighting, speed, location))
             face = (1.0, 1.0, 1.0) if v is None else colours.get(v["ncap_band"], (0.5, 0.5, 0.5))
             ax.add_patch(Rectangle((j, i), 1, 1, facecolor=face, edgecolor="black", linewidth=0.8))
-            if v is not None:
+            fa = (flagged or {}).get((scenario_id, lighting, speed, location))
+            if v is not None and fa:
+                ax.add_patch(Rectangle((j, i), 1, 1, facecolor="none", edgecolor="black", hatch="///",
+                                       linewidth=2.5))
+                ax.text(j + 0.5, i + 0.5, f"FA {v['impact_speed_kph']:.1f}", ha="center", va="center", fontsize=8,
+                        fontweight="bold", bbox={"facecolor": "white", "edgecolor": "none", "pad": 1})
+            elif v is not None:
                 ax.text(j + 0.5, i + 0.5, f"{v['impact_speed_kph']:.1f}", ha="center", va="center", fontsize=8)
     ax.set_xlim(0, len(locations))
     ax.set_ylim(len(speeds), 0)
@@ -74,9 +88,47 @@ def _grid_png(scenario_id: str, lighting: str, cells: Mapping[tuple, dict], spee
     ax.set_title(f"{scenario_id} {'day' if lighting == 'Sunny' else 'night'}: impact speed [km/h]", fontsize=9, pad=18)
     ax.tick_params(length=0, labelsize=8)
     fig.tight_layout()
+    if areas is not None and flagged:
+        height_px = fig.get_size_inches()[1] * fig.dpi
+        for i, speed in enumerate(speeds):
+            for j, location in enumerate(locations):
+                fa = flagged.get((scenario_id, lighting, speed, location))
+                if not fa:
+                    continue
+                (x0, y0), (x1, y1) = ax.transData.transform([(j, i + 1), (j + 1, i)])
+                areas.append((int(round(x0)), int(round(height_px - y1)), int(round(x1)),
+                              int(round(height_px - y0)), "; ".join(_fa_text(v) for v in fa)))
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
     return buffer.getvalue()
+
+
+def _fa_text(v: Mapping[str, Any]) -> str:
+    fa = v["false_activation"]
+    t = fa.get("time_s")
+    return (f"false activation ({fa.get('cause')}) at {'-' if t is None else f'{t:.2f} s'}: "
+            f"{v['scenario_id']} {v['ego_speed_kph']:g} km/h {v['impact_location_pct']:g} %, "
+            f"{v['ncap_band'] or '-'}; {fa.get('detail') or ''}")
+
+
+def _flagged(v: Mapping[str, Any]) -> bool:
+    return bool((v.get("false_activation") or {}).get("flagged"))
+
+
+def false_activation_line(verdicts: list) -> str:
+    """The report's count: ``false activations: n of m runs (k in green cells)`` over the runs with a VRU,
+    and ``false activations with no VRU: n of m runs`` over the ``--no-vru`` runs (each part only when there
+    are such runs)."""
+    with_vru = [v for v in verdicts if v.get("vru", True)]
+    no_vru = [v for v in verdicts if not v.get("vru", True)]
+    parts = []
+    if with_vru:
+        n = sum(map(_flagged, with_vru))
+        green = sum(1 for v in with_vru if _flagged(v) and v.get("ncap_band") == "green")
+        parts.append(f"false activations: {n} of {len(with_vru)} runs ({green} in green cells)")
+    if no_vru:
+        parts.append(f"false activations with no VRU: {sum(map(_flagged, no_vru))} of {len(no_vru)} runs")
+    return "; ".join(parts)
 
 
 def _img(png: bytes, alt: str) -> str:
@@ -112,12 +164,15 @@ def build_html(results_rows: list, grading: Optional[Mapping[str, Any]]) -> str:
     """
     verdicts = [verdict(row) for row in results_rows]
     cells: dict = {}
+    flagged: dict = {}
     speeds = set(BASE_SPEEDS_KPH)
     for v in verdicts:
-        if v["scenario_id"] not in PEDESTRIAN_TESTS or v["ncap_band"] is None:
+        if v["scenario_id"] not in PEDESTRIAN_TESTS or v["ncap_band"] is None or not v.get("vru", True):
             continue
         speeds.add(v["ncap_grid_speed_kph"])
         key = (v["scenario_id"], v["lighting"], v["ncap_grid_speed_kph"], int(round(v["impact_location_pct"])))
+        if _flagged(v):
+            flagged.setdefault(key, []).append(v)
         old = cells.get(key)
         if old is None or (_BAND_RANK[v["ncap_band"]], v["impact_speed_kph"]) > (
                 _BAND_RANK[old["ncap_band"]], old["impact_speed_kph"]):
@@ -127,7 +182,7 @@ def build_html(results_rows: list, grading: Optional[Mapping[str, Any]]) -> str:
     parts = ["<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>Euro NCAP pedestrian AEB report</title>",
              "<style>body{font-family:sans-serif;margin:1.5em}table{border-collapse:collapse;margin:.5em 0}"
              "td,th{border:1px solid #999;padding:2px 6px;font-size:12px}th{background:#eee}"
-             ".grids img{margin:4px;vertical-align:top}</style></head><body>",
+             ".grids img{margin:4px;vertical-align:top}.fa{font-weight:bold}</style></head><body>",
              "<h1>Euro NCAP 2026 pedestrian AEB: 2017 Lincoln MKZ digital twin</h1>",
              f"<p>{len(verdicts)} runs.</p>", "<h2>Euro NCAP rating calculator</h2>"]
     if grading:
@@ -135,7 +190,8 @@ def build_html(results_rows: list, grading: Optional[Mapping[str, Any]]) -> str:
                      f"Frontal Collisions, Pedestrian &amp; cyclist score <b>{_fmt(grading.get('pedestrian_cyclist_score'))}</b>"
                      f" of {_fmt(grading.get('pedestrian_cyclist_max'))} points "
                      f"(tests claimed: {html.escape(', '.join(grading.get('tests_claimed', [])))}; "
-                     f"{grading.get('verification_points')} verification points).</p>")
+                     f"{grading.get('verification_points')} verification points); "
+                     f"<span class=\"fa\">{html.escape(false_activation_line(verdicts))}</span>.</p>")
         scenario_rows = []
         for test, layers in sorted(grading.get("scenario_scores", {}).items()):
             for layer, (score, maximum) in layers.items():
@@ -145,25 +201,50 @@ def build_html(results_rows: list, grading: Optional[Mapping[str, Any]]) -> str:
                             [[t["stage_element"], t["stage_subelement"], _fmt(t["score"]), _fmt(t["max"])]
                              for t in grading.get("test_scores", [])]))
     else:
-        parts.append("<p>Not graded.</p>")
+        parts.append(f"<p>Not graded; <span class=\"fa\">{html.escape(false_activation_line(verdicts))}</span>.</p>")
 
     parts.append("<h2>Colour grids</h2><div class=\"grids\">")
     for test in PEDESTRIAN_TESTS:
         for lighting in LIGHTINGS:
-            png = _grid_png(test, lighting, cells, speeds)
-            parts.append(_img(png, f"{test} {lighting}"))
+            areas: list = []
+            png = _grid_png(test, lighting, cells, speeds, flagged, areas)
+            if areas:
+                name = f"fa-{test}-{lighting}"
+                parts.append(_img(png, f"{test} {lighting}").replace("<img ", f'<img usemap="#{name}" ', 1))
+                parts.append(f'<map name="{name}">' + "".join(
+                    f'<area shape="rect" coords="{x0},{y0},{x1},{y1}" title="{html.escape(t)}" alt="FA">'
+                    for x0, y0, x1, y1, t in areas) + "</map>")
+            else:
+                parts.append(_img(png, f"{test} {lighting}"))
     parts.append("</div>")
+    parts.append("<p>FA (hatched, thick outline): a run in the cell braked for something other than the test's "
+                 "pedestrian (twin/scenarios/false_activation.py); its band is the impact speed's, but the "
+                 "avoidance is not the pedestrian's.</p>")
+    fa_rows = [[v["scenario_id"], v["lighting"], f"{v['ego_speed_kph']:g}", f"{v['impact_location_pct']:g}",
+                "yes" if v.get("vru", True) else "no (--no-vru)", v["ncap_band"] or "-",
+                _fmt(v["false_activation"]["time_s"]), v["false_activation"]["cause"],
+                _fmt(v["pedestrian_visible_from_s"]), v["false_activation"]["detail"]]
+               for v in sorted(verdicts, key=lambda v: (v["scenario_id"], v["lighting"], v["ego_speed_kph"],
+                                                        v["impact_location_pct"])) if _flagged(v)]
+    parts.append("<h2>False activations</h2>")
+    parts.append(f"<p class=\"fa\">{html.escape(false_activation_line(verdicts) or 'no runs')}.</p>")
+    if fa_rows:
+        parts.append(_table(["Test", "Lighting", "Ego speed [km/h]", "Impact location [%]", "VRU", "Euro NCAP band",
+                             "Time [s]", "Cause", "Pedestrian visible from [s]", "Detail"], fa_rows))
 
     parts.append("<h2>FMVSS No. 127 and UN R152 verdicts</h2>")
     rows = []
     for v in sorted(verdicts, key=lambda v: (v["scenario_id"], v["lighting"], v["ego_speed_kph"], v["impact_location_pct"])):
+        if not v.get("vru", True):
+            continue
         rows.append([v["scenario_id"], v["lighting"], f"{v['ego_speed_kph']:g}", f"{v['impact_location_pct']:g}",
                      f"{v['impact_speed_kph']:.2f}", f"{v['speed_reduction_kph']:.2f}", v["ncap_band"] or "-",
                      v["fmvss127"]["result"], v["r152"]["result"],
-                     "-" if v["r152"]["max_impact_speed_kph"] is None else f"{v['r152']['max_impact_speed_kph']:g}"])
+                     "-" if v["r152"]["max_impact_speed_kph"] is None else f"{v['r152']['max_impact_speed_kph']:g}",
+                     v["false_activation"]["cause"] if _flagged(v) else "-"])
     parts.append(_table(["Test", "Lighting", "Ego speed [km/h]", "Impact location [%]", "Impact speed [km/h]",
                          "Speed reduction [km/h]", "Euro NCAP band", "FMVSS 127", "UN R152",
-                         "R152 max impact [km/h]"], rows))
+                         "R152 max impact [km/h]", "False activation"], rows))
     parts.append("<p>FMVSS 127: no contact in S5.2.3 / S8.3, S8.5 conditions; UN R152 01 series para 5.2.2.4 M1 limits "
                  "(see twin/scenarios/ncap/verdicts.py for the conditions applied).</p></body></html>")
     return "".join(parts)
@@ -214,12 +295,17 @@ def grade_and_report(folders, out: Path, seed: int = 0) -> str:
     from twin.scenarios.ncap.grading import grade
     out = Path(out)
     rows = sweep_rows(folders)
+    tests = [r for r in rows if verdict(r).get("vru", True)]     # --no-vru runs are counted, never graded
+    fa_line = false_activation_line([verdict(r) for r in rows])
+    if not tests:
+        write_report(rows, None, out / "report.html")
+        return f"no runs with a VRU: not graded; {fa_line}; written {out / 'report.html'}"
     try:
-        grading = grade(rows, out / "grading", seed=seed)
+        grading = grade(tests, out / "grading", seed=seed)
         score = (f"Euro NCAP calculator: pedestrian & cyclist {grading['pedestrian_cyclist_score']:g} of "
                  f"{grading['pedestrian_cyclist_max']:g} points")
     except Exception as err:  # noqa: BLE001 - the sweep's results stand without the calculator
         grading = None
         score = f"Euro NCAP calculator failed ({type(err).__name__}: {' '.join(str(err).split())[:200]})"
     write_report(rows, grading, out / "report.html")
-    return f"{score}; {len(rows)} runs graded; written {out / 'report.html'}"
+    return f"{score}; {fa_line}; {len(tests)} runs graded; written {out / 'report.html'}"

@@ -235,9 +235,9 @@ def road_and_street(plan: Plan):
     return road, street
 
 
-def twin_config(plan: Plan):
+def twin_config(plan: Plan, vru: bool = True):
     """The :class:`~twin.sim.TwinConfig` of a plan: the file's road and lit lamps (:func:`road_and_street`),
-    the pedestrian, parked cars, lighting."""
+    the pedestrian (none with ``vru=False``: the ``--no-vru`` run), parked cars, lighting."""
     from twin.scene.compose import SceneSpec
     from twin.scene.pedestrian import PedestrianSpec
     from twin.scene.props import PropSpec
@@ -245,7 +245,7 @@ def twin_config(plan: Plan):
     road, street = road_and_street(plan)
     kind = "child" if plan.ped_height_m < 1.5 else "adult"
     props = tuple(PropSpec(k, x, y, h) for k, x, y, h, _, _ in plan.props)
-    scene = SceneSpec(road=road, pedestrians=(PedestrianSpec(plan.motion, kind=kind),), props=props,
+    scene = SceneSpec(road=road, pedestrians=(PedestrianSpec(plan.motion, kind=kind),) if vru else (), props=props,
                       lighting=plan.scenario.lighting, timestep_s=TIMESTEP_S, street=street)
     return TwinConfig(scene=scene)
 
@@ -310,12 +310,15 @@ class NcapTask(Task):
         Seed of the noisy perception and of the camera's sensor noise.
     controller : str, optional
         A longitudinal controller factory ``module:factory``.
+    vru : bool
+        False: the pedestrian is removed (no body, nothing to perceive, no contact); its motion still drives
+        the storyboard's conditions. :attr:`false_activation` judges the brake either way.
     """
 
     columns = TRACE_COLUMNS
 
     def __init__(self, twin, plan: Plan, aeb: bool, perception: str, seed: int,
-                 controller: str | None = None) -> None:
+                 controller: str | None = None, vru: bool = True) -> None:
         from controllers.dbw.controller_node import BrakeTestController, speed_hold_feedforward
         from twin.scenarios.braking import BrakeScenario
         self.twin, self.plan, self.aeb = twin, plan, aeb
@@ -366,6 +369,11 @@ class NcapTask(Task):
         self.feedforward_fraction = ff
         self.recorder = None
         """A :class:`~twin.record.recorder.Recorder` that gets each tick (set by :func:`run_concrete`; only reads)."""
+        self.vru = bool(vru)
+        from twin.scenarios.false_activation import CameraAttribution, CameraView, FalseActivationMonitor
+        self.false_activation = FalseActivationMonitor(
+            CameraView(twin), self.vru, CameraAttribution(self.camera.loop) if self.camera is not None else None)
+        """Judges the brake onset (:mod:`twin.scenarios.false_activation`; only reads)."""
 
     # ------------------------------------------------------------------ helpers
     def _ped_state(self, t_s: float):
@@ -443,7 +451,7 @@ class NcapTask(Task):
                 self.standstill_since = time_s
         else:
             self.standstill_since = None
-        if not self.collision:
+        if not self.collision and self.vru:
             plan = self.plan
             yaw = state.yaw_rad
             off = self.twin.body_centre_offset_m
@@ -506,7 +514,7 @@ class NcapTask(Task):
             dx, dy = px - state.mount_x_m, py - state.mount_y_m
             rel = (c * dx + s * dy, -s * dx + c * dy, c * vx + s * vy, -s * vx + c * vy)
             var = 0.0
-            if self.camera is None and not self._in_sight(px, py):
+            if self.camera is None and (not self.vru or not self._in_sight(px, py)):
                 rel = None          # hidden behind a parked car: truth and noisy see no more than a camera would
             elif self.noisy is not None:
                 got = self.noisy.poll(time_s, *rel)
@@ -542,9 +550,22 @@ class NcapTask(Task):
         cmd = self.node.update(time_s, self.speed_mps, meas)
         self.brake_pedal = cmd.brake.value if cmd.brake.cmd_type == CmdType.PEDAL else 0.0
         self.twin.command(cmd)
+        self._watch_false_activation(time_s, cmd, meas)
         if self.recorder is not None:
             self.recorder.control(time_s, self.speed_mps, self.twin.yaw_rate_rad_s, meas, None, 0.0, self.node.last,
                                   cmd)
+
+    def _watch_false_activation(self, time_s: float, cmd, meas) -> None:
+        """The pedestrian's visibility (line of sight past the parked cars, box in the image) and this tick's
+        brake demand, to :attr:`false_activation` (with the camera frame of the conflict acted on)."""
+        fa, plan = self.false_activation, self.plan
+        if self.vru and fa.geometry_visible_from_s is None:
+            px, py, _, _, heading = self.ped
+            fa.pedestrian(time_s, px, py, heading, plan.ped_length_m, plan.ped_width_m, plan.ped_height_m,
+                          in_sight=lambda: self._in_sight(px, py))
+        frame = (self.last_conflict[0] if self.camera is not None and meas is not None and self.last_conflict
+                 else None)
+        fa.control(time_s, cmd, frame)
 
     def record(self, time_s: float, state: VehicleState) -> tuple:
         """One row of :data:`TRACE_COLUMNS` (``accel_mps2`` filled in after the run)."""
@@ -587,7 +608,8 @@ def _as(like, value):
 
 # ============================================================================================ the API
 def run_concrete(scenario_file, params: dict | None = None, perception: str = "truth", aeb: bool = True,
-                 seed: int = 0, out: Path | None = None, controller: str | None = None, log=None) -> dict:
+                 seed: int = 0, out: Path | None = None, controller: str | None = None, log=None,
+                 vru: bool = True) -> dict:
     """Run one concrete NCAP scenario on the twin and return its flat, JSON-able metrics.
 
     Parameters
@@ -610,6 +632,9 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     log : twin.record.recorder.LogOptions, optional
         Record the run's channels: ``run.mcap`` in ``out`` (``log.mcap``) and/or the live view; the other
         outputs do not change.
+    vru : bool
+        False (``--no-vru``): the same scenario with the pedestrian removed; the run then only counts false
+        activations (any brake demand above the driver's hold).
 
     Returns
     -------
@@ -625,9 +650,9 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     wall0 = time.perf_counter()
     sc = load_scenario(Path(scenario_file), params)
     plan = make_plan(sc)
-    twin = Twin(twin_config(plan))
+    twin = Twin(twin_config(plan, vru))
     twin.reset(speed_mps=plan.speed_mps)
-    task = NcapTask(twin, plan, aeb, perception, seed, controller)
+    task = NcapTask(twin, plan, aeb, perception, seed, controller, vru)
     recorder = None
     if log is not None and log.active:
         from twin.record.recorder import recorder_for
@@ -688,6 +713,7 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     }
     if task.camera is not None:
         metrics.update(task.camera.metrics())
+    metrics.update(task.false_activation.result())
     if out is not None:
         mcap = recorder.mcap_bytes() if recorder is not None else None
         write_outputs(Path(out), metrics, trace, extra={"run.mcap": mcap} if mcap is not None else None)

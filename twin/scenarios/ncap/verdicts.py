@@ -409,7 +409,9 @@ def verdict(metrics: Mapping[str, Any]) -> dict:
         JSON-able: ``scenario_id``, ``lighting``, ``ego_speed_kph``, ``impact_location_pct``,
         ``collision``, ``impact_speed_mps``, ``impact_speed_kph``, ``speed_reduction_kph``,
         ``ncap_band`` (str or None), ``ncap_grid_speed_kph``, ``fmvss127`` and ``r152`` (dicts with
-        ``result`` = ``pass``/``fail``/``not applicable``).
+        ``result`` = ``pass``/``fail``/``not applicable``); ``false_activation`` (``flagged``, ``time_s``,
+        ``cause``, ``causes``, ``detail``), ``pedestrian_visible_from_s`` and ``vru``
+        (:func:`twin.scenarios.false_activation.false_activation_verdict`).
 
     Raises
     ------
@@ -448,4 +450,11 @@ def verdict(metrics: Mapping[str, Any]) -> dict:
         "ncap_band": ncap_band(scenario_id, lighting, ego_speed_kph, impact_kph),
         "fmvss127": fmvss127_verdict(scenario_id, lighting, ego_speed_kph, location_pct, collision),
         "r152": r152_verdict(scenario_id, lighting, ego_speed_kph, location_pct, impact_kph),
+        **_false_activation(metrics),
     }
+
+
+def _false_activation(metrics: Mapping[str, Any]) -> dict:
+    """``false_activation``, ``pedestrian_visible_from_s`` and ``vru`` (:mod:`twin.scenarios.false_activation`)."""
+    from twin.scenarios.false_activation import false_activation_verdict
+    return false_activation_verdict(metrics)
