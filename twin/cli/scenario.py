@@ -72,26 +72,36 @@ def _concrete(file: Path, assignments) -> tuple[Path, dict]:
               help="What the AEB sees: truth, noisy (noisy, delayed, dropping), camera (roof camera at 15 Hz, "
                    "YOLOv5 + 3D box + tracker, 0.10 s latency).")
 @click.option("--no-aeb", is_flag=True, help="No AEB: the driver holds the speed throughout.")
+@click.option("--no-vru", is_flag=True, help="The same scenario with the pedestrian removed: any brake demand above "
+                                             "the driver's hold is a false activation (verdict.json).")
 @seed_option()
 @controller_option
 @out_dir_option("Output folder (replaced atomically when the run completes).", required=True)
 @log_options()
 @click.argument("file", type=InputPath(suffixes=(".xosc",)))
 def run(file: Path, params, perception: str, no_aeb: bool, seed: int, controller: str | None, out: Path,
-        **log_opts) -> None:
+        no_vru: bool = False, **log_opts) -> None:
     """Run one concrete scenario FILE.xosc (or a variation with one combination); writes metrics.json,
     verdict.json, trace.csv and summary.png to --out."""
+    if no_vru and no_aeb:
+        refuse("--no-vru with --no-aeb: nothing can brake, so there is no false activation to count")
     base, merged = _concrete(file, params)
     log = log_settings(log_opts)
     from twin.scenarios.ncap.runner import run_concrete
     metrics = run_concrete(base, merged, perception=perception, aeb=not no_aeb, seed=seed, out=out,
-                           controller=controller, log=log)
+                           controller=controller, log=log, **({"vru": False} if no_vru else {}))
+    fa = (f"false activation {metrics['false_activation_cause']} at {metrics['false_activation_time_s']:.2f} s"
+          if metrics.get("false_activation") else "no false activation")
+    if no_vru:
+        click.echo(f"{metrics['scenario_id']} {metrics['ego_speed_kph']:g} km/h, {metrics['lighting']}, no VRU: "
+                   f"{fa}; outputs in {out}/")
+        return
     loc = metrics["actual_impact_location_pct"]
     click.echo(f"{metrics['scenario_id']} {metrics['ego_speed_kph']:g} km/h, impact location "
                f"{metrics['impact_location_pct']:g} %, {metrics['lighting']}: collision {metrics['collision']}, "
                f"impact speed {metrics['impact_speed_kph']:.1f} km/h"
                + (f" at {loc:.1f} %" if loc is not None else "")
-               + f", speed reduction {metrics['speed_reduction_kph']:.1f} km/h; outputs in {out}/")
+               + f", speed reduction {metrics['speed_reduction_kph']:.1f} km/h; {fa}; outputs in {out}/")
 
 
 @scenario.command("report")

@@ -31,15 +31,19 @@ WORKERS_MAX = 512
 @seed_option("Seed of every run's noisy perception.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
 @click.option("--no-grade", is_flag=True, help="Skip the Euro NCAP calculator and report.html.")
+@click.option("--no-vru", is_flag=True, help="Remove the pedestrian from every run: the sweep only counts false "
+                                             "activations (any brake demand above the driver's hold); not graded.")
 @controller_option
 @out_dir_option("Sweep folder: runs/<job_id>/ per run, results.parquet and results.csv. A previous sweep folder "
                 "is resumed: its finished runs are kept.", required=True)
 @click.argument("variation", type=InputPath(suffixes=(".xosc",)), metavar="VARIATION")
 def sweep(variation: Path, perception: str, workers: int, backend: str, ray_address: str | None, no_aeb: bool,
-          seed: int, no_progress: bool, no_grade: bool, controller: str | None, out: Path) -> None:
+          seed: int, no_progress: bool, no_grade: bool, controller: str | None, out: Path, no_vru: bool = False) -> None:
     """Run every concrete scenario of the ParameterValueDistribution VARIATION (an .xosc file)."""
     if ray_address is not None and backend != "ray":
         refuse(f"--ray-address {ray_address!r} applies to --backend ray only")
+    if no_vru and no_aeb:
+        refuse("--no-vru with --no-aeb: nothing can brake, so there is no false activation to count")
     from twin.scenarios.ncap.errors import ScenarioError
     from twin.scenarios.ncap.variations import read_variation
     try:
@@ -52,6 +56,8 @@ def sweep(variation: Path, perception: str, workers: int, backend: str, ray_addr
     kwargs = {"scenario_file": str(var.scenario_file), "perception": perception, "aeb": not no_aeb, "seed": seed}
     if controller is not None:   # only when given, so the job ids (hashes of the kwargs) of default sweeps stay
         kwargs["controller"] = controller
+    if no_vru:                   # likewise
+        kwargs["vru"] = False
     jobs = [Job(combo, kwargs) for combo in var.combinations]
     res = run_sweep(jobs, ncap_run, out, workers=workers, backend=backend, ray_address=ray_address,
                     progress=not no_progress)

@@ -148,6 +148,9 @@ class BrakeRun:
     """The run's :class:`~twin.scenarios.camera_loop.CameraLoop` (``perception="camera"`` only)."""
     stage_wall_s: Optional[dict] = None
     """Wall-clock seconds spent stepping physics, in the range source (render + perception) and in control."""
+    false_activation: Optional[dict] = None
+    """The brake onset judged (:mod:`twin.scenarios.false_activation`): ``flagged``, ``time_s``, ``cause``,
+    ``causes``, ``detail``, ``pedestrian_visible_from_s``, ``brake_demand_onset_s``."""
 
     def column(self, name: str) -> np.ndarray:
         """One trace column by name."""
@@ -354,6 +357,11 @@ class BrakeTask(Task):
         self.brake_pedal = self.throttle_pedal = 0.0
         self.collision, self.impact_speed_mps, self.contact_time_s = False, 0.0, None
         self.sensor_s = self.control_s = 0.0
+        from twin.scenarios.false_activation import CameraAttribution, CameraView, FalseActivationMonitor
+        self.false_activation = FalseActivationMonitor(
+            CameraView(twin), True, CameraAttribution(camera) if camera is not None else None)
+        """Judges the brake onset (only reads)."""
+        self._ped_height_m = float(twin.pedestrians.target_dims(0)[0])
 
     def sense(self, time_s: float, state: VehicleState) -> None:
         """Speed, the gap along the road (sensor mount → pedestrian centre) and the lane pose."""
@@ -378,6 +386,11 @@ class BrakeTask(Task):
         cmd = self.node.update(time_s, self.speed_mps, meas, steer)
         self.control_s += time.perf_counter() - c1
         self.twin.command(cmd)
+        fa, ped = self.false_activation, self.ped
+        if fa.geometry_visible_from_s is None:
+            fa.pedestrian(time_s, ped.x_m, ped.y_m, ped.road_yaw_rad, ped.depth_m, ped.width_m,
+                          self._ped_height_m)
+        fa.control(time_s, cmd, meas.stamp_s if meas is not None and self.camera is not None else None)
         if self.on_command is not None:
             self.on_command(time_s, cmd)
         if self.recorder is not None:
@@ -434,9 +447,13 @@ class BrakeTask(Task):
         trace[:, TRACE_COLUMNS.index("accel_mps2")] = (
             np.gradient(trace[:, TRACE_COLUMNS.index("speed_mps")], cfg.trace_period_s) if loop.ticks > 1 else 0.0)
         stages = {"physics_s": loop.physics_wall_s, "sensor_s": self.sensor_s, "control_s": self.control_s}
+        from twin.scenarios.false_activation import false_activation_verdict
+        fa = self.false_activation.result()
+        fa_obj = {**false_activation_verdict(fa)["false_activation"],
+                  **{k: fa[k] for k in ("pedestrian_visible_from_s", "brake_demand_onset_s")}}
         return BrakeRun(cfg, trace, (self.ped.x_m, self.ped.y_m), self.node.onset_s, self.standstill.stop_time_s,
                         self.collision, self.impact_speed_mps, self.contact_time_s, loop.end_reason, wall_time_s,
-                        twin.total_mass_kg, twin.effective_mass_kg, self.camera, stages)
+                        twin.total_mass_kg, twin.effective_mass_kg, self.camera, stages, fa_obj)
 
 
 def lane_keeper_for(cfg: BrakeScenario, twin: Twin, camera=None) -> Optional[LaneKeeper]:

@@ -36,6 +36,8 @@ def run_and_write(cfg: BrakeScenario, out: Path, plots: bool = True, video: bool
             if recorder is not None:
                 recorder.close()
         metrics = brake_metrics(run)
+        if run.false_activation is not None:
+            metrics["false_activation"] = run.false_activation
         if run.camera is not None:
             block = run.camera.metrics(metrics["measured_range_rmse_m"])
             stage = block.pop("median_stage_ms")

@@ -388,7 +388,7 @@ depends only on the jobs)."""
 
 
 def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "truth", aeb: bool = True,
-             seed: int = 0, controller: str | None = None) -> dict:
+             seed: int = 0, controller: str | None = None, vru: bool = True) -> dict:
     """One concrete Euro NCAP run of a sweep: ``run_concrete`` and its verdict, as one flat dictionary.
 
     Parameters
@@ -399,8 +399,8 @@ def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "tru
         The run's folder (``metrics.json``, ``verdict.json``, ``trace.csv``, ``summary.png``).
     scenario_file : str
         The base scenario.
-    perception, aeb, seed, controller
-        As :func:`twin.scenarios.ncap.runner.run_concrete`.
+    perception, aeb, seed, controller, vru
+        As :func:`twin.scenarios.ncap.runner.run_concrete` (``vru=False``: the pedestrian removed, ``--no-vru``).
 
     Returns
     -------
@@ -409,7 +409,7 @@ def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "tru
     """
     from twin.scenarios.ncap.runner import run_concrete, verdict_of
     metrics = run_concrete(scenario_file, params, perception=perception, aeb=aeb, seed=seed, out=out,
-                           controller=controller)
+                           controller=controller, **({} if vru else {"vru": False}))
     row = {k: v for k, v in metrics.items() if k not in TIMING_KEYS}
     row["verdict"] = verdict_of(metrics)
     return row
