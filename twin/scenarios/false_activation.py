@@ -35,7 +35,8 @@ Definitions (``docs/ncap.md``, "False activations"):
       pedestrian did not feed. Attribution: the onset's range is the conflict of one camera frame (its
       stamp); in that frame the path-conflict predictor is asked again, on the same tracks, speed, yaw rate
       and course, which track gave the conflict; the detections that fed that track are the frame
-      observations nearest to it in each frame the tracker updated it (within :data:`ASSOCIATION_GATE_M`);
+      observations nearest to it in each frame the tracker updated it, from its birth (within
+      :data:`ASSOCIATION_GATE_M`);
       a detection *matches the pedestrian* when its box has IoU ≥ :data:`ATTRIBUTION_IOU` with a true
       pedestrian box of its frame (the segmentation's visible box; no true box: no match). The track is the
       pedestrian's when at least :data:`MIN_MATCHED_SHARE` of the detections that fed it up to that frame
@@ -176,19 +177,14 @@ class CameraAttribution:
             rng = float(o.position_car_m[0]) - loop.mount_x_m
             fed_obs.append(_Fed(stamp, iou, float(getattr(o.box, "score", math.nan)), rng))
         tracker = loop.pipeline.tracker
-        hit = None
-        if tracker is not None and hasattr(tracker, "_tracks"):
-            hit = {t.track_id for t in tracker._tracks if abs(t.last_hit_s - stamp) < 1e-9}
-        for tr in rec.result.tracks:
-            if hit is not None and tr.track_id not in hit:
-                continue            # coasting this frame: no detection fed it
+        for track_id, lon, lat in self._updated_tracks(tracker, rec, stamp):
             best, best_d = None, ASSOCIATION_GATE_M
             for o, f in zip(obs, fed_obs):
-                dist = math.hypot(float(o.position_car_m[0]) - tr.longitudinal_m, float(o.position_car_m[1]) - tr.lateral_m)
+                dist = math.hypot(float(o.position_car_m[0]) - lon, float(o.position_car_m[1]) - lat)
                 if dist <= best_d:
                     best, best_d = f, dist
             if best is not None:
-                self.fed.setdefault(tr.track_id, []).append(best)
+                self.fed.setdefault(track_id, []).append(best)
         if rec.measurement is None:
             return
         use_tracks = tracker is not None
@@ -204,6 +200,24 @@ class CameraAttribution:
             j = next((k for k, o in enumerate(obs) if o is src), None)
             if j is not None:
                 self.conflict_source[stamp] = ("observation", fed_obs[j])
+
+    def _updated_tracks(self, tracker, rec, stamp: float) -> list[tuple[int, float, float]]:
+        """``(track id, x, y in the car frame)`` of every track a detection of this frame fed, tentative ones
+        included (the tracker's own list: a track's first detections come before it is confirmed); without
+        that list, the frame's confirmed tracks."""
+        if tracker is None:
+            return []
+        tracks = getattr(tracker, "_tracks", None)
+        if tracks is None:
+            return [(t.track_id, t.longitudinal_m, t.lateral_m) for t in rec.result.tracks]
+        pose = self.loop._pose()
+        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        out = []
+        for t in tracks:
+            if abs(t.last_hit_s - stamp) < 1e-9:       # updated (or born) by this frame's detections
+                dx, dy = float(t.x[0]) - pose.x_m, float(t.x[1]) - pose.y_m
+                out.append((int(t.track_id), c * dx + s * dy, -s * dx + c * dy))
+        return out
 
     def judge(self, frame_stamp_s: Optional[float]) -> dict:
         """Attribution of the conflict of the frame stamped ``frame_stamp_s``: ``{"source", "track_id",
