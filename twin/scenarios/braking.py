@@ -36,6 +36,8 @@ from controllers.lateral import LateralConfig, LateralController, LateralMeasure
 from controllers.longitudinal import RangeMeasurement
 from twin.loop import STOPPED_SPEED_MPS, LoopResult, Rates, Standstill, Task, passed, run_loop
 from twin.scenarios.camera_loop import CameraLoop, camera_pedestrian
+from twin.scenarios.false_activation import (CameraAttribution, CameraView, FalseActivationMonitor,
+                                             false_activation_verdict)
 from twin.scene.compose import PedestrianPlacement, SceneSpec
 from twin.scene.pedestrian import Motion
 from twin.scene.road import RoadSpec
@@ -357,7 +359,6 @@ class BrakeTask(Task):
         self.brake_pedal = self.throttle_pedal = 0.0
         self.collision, self.impact_speed_mps, self.contact_time_s = False, 0.0, None
         self.sensor_s = self.control_s = 0.0
-        from twin.scenarios.false_activation import CameraAttribution, CameraView, FalseActivationMonitor
         self.false_activation = FalseActivationMonitor(
             CameraView(twin), True, CameraAttribution(camera) if camera is not None else None)
         """Judges the brake onset (only reads)."""
@@ -447,7 +448,6 @@ class BrakeTask(Task):
         trace[:, TRACE_COLUMNS.index("accel_mps2")] = (
             np.gradient(trace[:, TRACE_COLUMNS.index("speed_mps")], cfg.trace_period_s) if loop.ticks > 1 else 0.0)
         stages = {"physics_s": loop.physics_wall_s, "sensor_s": self.sensor_s, "control_s": self.control_s}
-        from twin.scenarios.false_activation import false_activation_verdict
         fa = self.false_activation.result()
         fa_obj = {**false_activation_verdict(fa)["false_activation"],
                   **{k: fa[k] for k in ("pedestrian_visible_from_s", "brake_demand_onset_s")}}

@@ -250,3 +250,15 @@ def test_camera_cpnco_30_day_brakes_for_the_parked_car_and_is_flagged():
     assert m["false_activation_cause"] in ("unmatched_detections", "before_visible")
     assert "unmatched_detections" in m["false_activation_causes"].split(";")
     assert m["false_activation_time_s"] < m["pedestrian_visible_from_s"]
+
+
+def test_twin_brake_metrics_have_the_false_activation(user_controller, tmp_path):
+    from twin.scenarios.braking import BrakeScenario
+    from twin.scenarios.outputs import run_and_write
+    paper = run_and_write(BrakeScenario(), tmp_path / "paper", plots=False)["false_activation"]
+    assert paper["flagged"] is False and paper["pedestrian_visible_from_s"] == 0.0
+    user = run_and_write(BrakeScenario(controller=user_controller, pedestrian_distance_m=60.0), tmp_path / "user",
+                         plots=False)
+    fa = json.loads((tmp_path / "user" / "metrics.json").read_text())["false_activation"]
+    assert fa == user["false_activation"]
+    assert fa["flagged"] is True and fa["cause"] == "before_visible" and fa["time_s"] == pytest.approx(1.0)
