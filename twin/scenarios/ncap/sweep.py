@@ -388,7 +388,8 @@ depends only on the jobs)."""
 
 
 def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "truth", aeb: bool = True,
-             seed: int = 0, controller: str | None = None, models: dict | None = None) -> dict:
+             seed: int = 0, controller: str | None = None, models: dict | None = None,
+             vru: bool = True) -> dict:
     """One concrete Euro NCAP run of a sweep: ``run_concrete`` and its verdict, as one flat dictionary.
 
     Parameters
@@ -399,8 +400,8 @@ def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "tru
         The run's folder (``metrics.json``, ``verdict.json``, ``trace.csv``, ``summary.png``).
     scenario_file : str
         The base scenario.
-    perception, aeb, seed, controller
-        As :func:`twin.scenarios.ncap.runner.run_concrete`.
+    perception, aeb, seed, controller, vru
+        As :func:`twin.scenarios.ncap.runner.run_concrete` (``vru=False``: the pedestrian removed, ``--no-vru``).
     models : dict, optional
         The camera's models (:meth:`twin.sensors.models.ModelChoice.as_dict`, with the files' sha256); each
         worker process loads them once. Default: the shipped ones.
@@ -414,7 +415,7 @@ def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "tru
     if models is not None:
         _check_model_files(models)
     metrics = run_concrete(scenario_file, params, perception=perception, aeb=aeb, seed=seed, out=out,
-                           controller=controller, models=models)
+                           controller=controller, models=models, **({} if vru else {"vru": False}))
     row = {k: v for k, v in metrics.items() if k not in TIMING_KEYS}
     row["verdict"] = {k: v for k, v in verdict_of(metrics).items() if k != "models"}   # once per row: models.*
     return row

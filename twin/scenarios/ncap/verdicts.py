@@ -415,7 +415,9 @@ def verdict(metrics: Mapping[str, Any]) -> dict:
         ``Scenario_ID`` naming: :func:`twin.scenarios.ncap.protocol.protocol_of`), ``test`` (the Scenario_ID
         without an impact-location suffix, judged by FMVSS 127 and UN R152), ``ncap_grid`` (the Euro NCAP grid
         graded against; None for a 2023-protocol run, whose ``ncap_band`` is then None) and ``ncap_note``
-        (why there is no grid; None with one).
+        (why there is no grid; None with one); ``false_activation`` (``flagged``, ``time_s``,
+        ``cause``, ``causes``, ``detail``), ``pedestrian_visible_from_s`` and ``vru``
+        (:func:`twin.scenarios.false_activation.false_activation_verdict`).
 
     Raises
     ------
@@ -463,4 +465,11 @@ def verdict(metrics: Mapping[str, Any]) -> dict:
         "test": test,
         "ncap_grid": grid,
         "ncap_note": note,
+        **_false_activation(metrics),
     }
+
+
+def _false_activation(metrics: Mapping[str, Any]) -> dict:
+    """``false_activation``, ``pedestrian_visible_from_s`` and ``vru`` (:mod:`twin.scenarios.false_activation`)."""
+    from twin.scenarios.false_activation import false_activation_verdict
+    return false_activation_verdict(metrics)

@@ -140,5 +140,6 @@ def test_report_and_calculator_leave_2023_runs_out(tmp_path):
     sweep.mkdir()
     pd.DataFrame([{**rows[1], "status": "ok"}]).to_parquet(sweep / "results.parquet")
     line = grade_and_report([sweep], tmp_path / "rep")
-    assert line.startswith("Euro NCAP calculator not run; 0 runs graded (1 euro-ncap-2023 run not graded")
+    assert line.startswith("Euro NCAP calculator not run; false activations:")
+    assert "; 0 runs graded (1 euro-ncap-2023 run not graded" in line
     assert (tmp_path / "rep" / "report.html").is_file() and not (tmp_path / "rep" / "grading").exists()
