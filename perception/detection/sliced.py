@@ -253,8 +253,9 @@ def merge_boxes(found: list[tuple[Box2D, tuple[int, int, int, int]]], frame_hw_p
     cut_r = (tiles[:, 2] < w) & (boxes[:, 2] >= tiles[:, 2] - m)
     cut_b = (tiles[:, 3] < h) & (boxes[:, 3] >= tiles[:, 3] - m)
     cut = cut_l | cut_t | cut_r | cut_b
-    keep = ~cut
     whole = np.flatnonzero(~cut)
+    items = [found[i] for i in whole]
+    side_frags = []
     for i in np.flatnonzero(cut):
         area = max((boxes[i, 2] - boxes[i, 0]) * (boxes[i, 3] - boxes[i, 1]), 1e-9)
         if whole.size:
@@ -262,16 +263,50 @@ def merge_boxes(found: list[tuple[Box2D, tuple[int, int, int, int]]], frame_hw_p
             ih = (np.minimum(boxes[i, 3], boxes[whole, 3]) - np.maximum(boxes[i, 1], boxes[whole, 1])).clip(0)
             if (iw * ih / area >= cover_ios).any():
                 continue                      # another pass has the whole person
-        keep[i] = not cut_b[i]                # a box without its feet would range far
-    idx = np.flatnonzero(keep)
-    if idx.size == 0:
+        if not cut_b[i]:                      # a box without its feet would range far: dropped
+            side_frags.append(i)
+    items.extend(_join_fragments([found[i] for i in side_frags], m))
+    if not items:
         return []
-    return _cluster(found, boxes, scores, tiles, idx, iou, cover_ios)
+    return _cluster(items, iou, cover_ios)
 
 
-def _cluster(found, boxes, scores, tiles, idx, iou: float, same_ios: float) -> list[Box2D]:
+def _join_fragments(frags: list, margin_px: float) -> list:
+    """Uncovered fragments of one person cut by tile edges, joined into their union.
+
+    Two fragments from different tiles join when they touch or overlap horizontally (gap at most
+    2 × ``margin_px``), neither lies within the other's columns, and they share at least half the smaller
+    one's height. The joined box keeps the better score and the smaller of the two tiles.
+    """
+    out = list(frags)
+    joined = True
+    while joined:
+        joined = False
+        for a in range(len(out)):
+            for b in range(a + 1, len(out)):
+                (ba, ta), (bb, tb) = out[a], out[b]
+                left, right = (ba, bb) if ba.x_min_px <= bb.x_min_px else (bb, ba)
+                gap = right.x_min_px - left.x_max_px
+                v = min(ba.y_max_px, bb.y_max_px) - max(ba.y_min_px, bb.y_min_px)
+                if ta == tb or gap > 2 * margin_px or right.x_max_px <= left.x_max_px \
+                        or v < 0.5 * min(ba.height_px, bb.height_px):
+                    continue
+                box = Box2D(min(ba.x_min_px, bb.x_min_px), min(ba.y_min_px, bb.y_min_px),
+                            max(ba.x_max_px, bb.x_max_px), max(ba.y_max_px, bb.y_max_px), max(ba.score, bb.score))
+                tile = ta if ta[2] - ta[0] <= tb[2] - tb[0] else tb
+                out = [o for k, o in enumerate(out) if k not in (a, b)] + [(box, tile)]
+                joined = True
+                break
+            if joined:
+                break
+    return out
+
+
+def _cluster(items, iou: float, same_ios: float) -> list[Box2D]:
     """Greedy clusters of the same person, highest score first; each gives its most zoomed pass's box."""
-    b, s, t = boxes[idx], scores[idx], tiles[idx]
+    b = np.array([x[0].xyxy for x in items], dtype=np.float64)
+    s = np.array([x[0].score for x in items], dtype=np.float64)
+    t = np.array([x[1] for x in items], dtype=np.float64)
     side = np.maximum(t[:, 2] - t[:, 0], t[:, 3] - t[:, 1])
     x1, y1, x2, y2 = b.T
     area = (x2 - x1).clip(0) * (y2 - y1).clip(0)
@@ -292,7 +327,7 @@ def _cluster(found, boxes, scores, tiles, idx, iou: float, same_ios: float) -> l
         same = (u > iou) | ((ios >= same_ios) & (hr >= SAME_HEIGHT_RATIO_MIN))
         members = np.concatenate([[i], rest[same]])
         rep = members[np.lexsort((-s[members], side[members]))[0]]   # most zoomed, then best score
-        r = found[int(idx[rep])][0]
+        r = items[int(rep)][0]
         out.append(Box2D(r.x_min_px, r.y_min_px, r.x_max_px, r.y_max_px, float(s[i])))
         order = rest[~same]
     return out
