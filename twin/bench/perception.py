@@ -5,6 +5,10 @@ perception only. Per frame we time the detector, the 3D-box network + solver, th
 tracker (``PerceptionPipeline.process``). The raw baseline, measured on the same frames in the same run,
 is the ultralytics ``predict`` call alone; the ONNX backend (onnxruntime) runs the same weights on the
 same frames, and both backends' boxes are compared.
+
+With ``coco_ssdlite=True`` the report also has a ``coco_ssdlite`` block (:func:`bench_coco_ssdlite`): the
+sliced COCO SSDLite of ``--detector coco-ssdlite`` (:mod:`perception.detection.sliced`) against the plain
+whole-frame SSDLite on the same frames, and the pipeline with it.
 """
 from __future__ import annotations
 
@@ -45,9 +49,77 @@ def _median(xs) -> float:
     return float(statistics.median(xs))
 
 
+def bench_coco_ssdlite(images: list[np.ndarray], camera, box3d=None, warmup: int = 3, threads: int = 2) -> dict:
+    """Per-frame latency of the sliced COCO SSDLite, of the plain whole-frame SSDLite and of the pipeline
+    with the sliced one, on the same frames (the three alternate frame by frame).
+
+    Parameters
+    ----------
+    images : list of (H, W, 3) uint8 arrays
+        Frames, all of the camera's size.
+    camera : PinholeCamera
+        The frames' camera (for the pipeline).
+    box3d
+        3D-box estimator for the pipeline; None: the shipped one.
+    warmup : int
+        Untimed frames first (each method).
+    threads : int
+        onnxruntime intra-op threads of both SSDLite sessions.
+
+    Returns
+    -------
+    dict
+        ``passes`` and ``tiles_px`` (the layout), ``min_score``, ``detector`` (the ModelInfo),
+        ``sliced_detect_ms`` / ``whole_frame_detect_ms`` (median) and their ``_p90``,
+        ``sliced_over_whole_frame_ratio``, ``per_pass_ms`` (sliced median / passes),
+        ``pipeline_median_ms`` (stages and total with the sliced detector), ``boxes_per_frame`` (mean,
+        sliced and whole frame at the same threshold).
+    """
+    from perception.detection.sliced import SHIPPED_SSDLITE, open_ssdlite_loop_detector
+    from perception.detection.ssdlite import SSDLITE_SHA256, SsdliteDetector
+    from twin.sensors.perception import make_box3d, make_pipeline
+    h, w = images[0].shape[:2]
+    sliced = open_ssdlite_loop_detector((h, w), threads=threads)
+    whole = SsdliteDetector(SHIPPED_SSDLITE, expected_sha256=SSDLITE_SHA256, threads=threads,
+                            min_score=sliced.min_score)
+    pipe = make_pipeline(camera, detector=sliced, box3d=box3d if box3d is not None else make_box3d())
+    for img in images[:warmup]:
+        pipe.process(img, 0.0)
+        whole.detect(img)
+    pipe.reset()
+    sliced_ms, whole_ms, n_sliced, n_whole = [], [], [], []
+    stage = {k: [] for k in ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms", "total_ms")}
+    for k, img in enumerate(images):
+        t0 = time.perf_counter()
+        n_sliced.append(len(sliced.detect(img)))
+        sliced_ms.append(1e3 * (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        n_whole.append(len(whole.detect(img)))
+        whole_ms.append(1e3 * (time.perf_counter() - t0))
+        res = pipe.process(img, k / 15.0)
+        for key, v in res.timings_ms.items():
+            stage[key].append(v)
+        stage["total_ms"].append(res.total_ms)
+    return {
+        "passes": sliced.passes, "tiles_px": [list(t) for t in sliced.tiles()], "min_score": sliced.min_score,
+        "threads": threads, "detector": sliced.info.as_dict(),
+        "sliced_detect_ms": _median(sliced_ms), "sliced_detect_p90_ms": float(np.percentile(sliced_ms, 90)),
+        "whole_frame_detect_ms": _median(whole_ms), "whole_frame_detect_p90_ms": float(np.percentile(whole_ms, 90)),
+        "sliced_over_whole_frame_ratio": _median(sliced_ms) / _median(whole_ms),
+        "per_pass_ms": _median(sliced_ms) / sliced.passes,
+        "pipeline_median_ms": {k: _median(v) for k, v in stage.items()},
+        "boxes_per_frame": {"sliced": float(np.mean(n_sliced)), "whole_frame": float(np.mean(n_whole))},
+    }
+
+
 def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weights: Path | None = None,
-                     box3d_weights: Path | None = None, warmup: int = 3) -> dict:
-    """Time every stage on ``frames`` frames; returns the JSON-ready report."""
+                     box3d_weights: Path | None = None, warmup: int = 3, coco_ssdlite: bool = False) -> dict:
+    """Time every stage on ``frames`` frames; returns the JSON-ready report.
+
+    ``coco_ssdlite=True`` adds the ``coco_ssdlite`` block (:func:`bench_coco_ssdlite`) on the same frames, with
+    ``over_shipped_onnx_ratio`` and ``over_shipped_ultralytics_ratio``: its sliced detector time over the
+    shipped detector's ONNX and ultralytics times of this run.
+    """
     from twin.sensors.perception import DEFAULT_DETECTOR, DEFAULT_IMGSZ, make_box3d, make_detector, make_pipeline
     imgsz = imgsz or DEFAULT_IMGSZ
     images, camera = _render_frames(frames)
@@ -82,6 +154,12 @@ def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weight
     import onnxruntime
     import torch
     import ultralytics
+    extra = {}
+    if coco_ssdlite:
+        block = bench_coco_ssdlite(images, camera, box3d, warmup)
+        block["over_shipped_onnx_ratio"] = block["sliced_detect_ms"] / _median(onnx_ms)
+        block["over_shipped_ultralytics_ratio"] = block["sliced_detect_ms"] / _median(raw_ms)
+        extra["coco_ssdlite"] = block
     return {
         "frames": frames, "imgsz": imgsz, "frame_size_px": [camera.width_px, camera.height_px],
         "detector_weights": str(detector_weights or DEFAULT_DETECTOR),
@@ -97,4 +175,5 @@ def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weight
         "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
                     "python": platform.python_version(), "torch": torch.__version__,
                     "ultralytics": ultralytics.__version__, "onnxruntime": onnxruntime.__version__},
+        **extra,
     }

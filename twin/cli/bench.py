@@ -79,11 +79,13 @@ def skin(out: Path, frames: int, repeats: int) -> None:
 @imgsz_option("Detector input size, px (multiple of 32; default 416).")
 @click.option("--detector", type=InputPath(suffixes=(".pt",)), default=None,
               help="Detector .pt weights (default: shipped).")
-def perception(out: Path, frames: int, imgsz: int | None, detector: Path | None) -> None:
+@click.option("--coco-ssdlite", "coco_ssdlite", is_flag=True, default=False,
+              help="Also time the sliced COCO SSDLite (coco_ssdlite block) against the whole-frame SSDLite.")
+def perception(out: Path, frames: int, imgsz: int | None, detector: Path | None, coco_ssdlite: bool) -> None:
     """Per-frame latency of detector, 3D box and tracker; ONNX backend vs ultralytics predict."""
     from twin.bench.perception import bench_perception
     try:
-        result = bench_perception(frames=frames, imgsz=imgsz, detector_weights=detector)
+        result = bench_perception(frames=frames, imgsz=imgsz, detector_weights=detector, coco_ssdlite=coco_ssdlite)
     except _weights_error() as err:
         raise click.ClickException(str(err)) from None
     _write(out, result)
@@ -92,6 +94,10 @@ def perception(out: Path, frames: int, imgsz: int | None, detector: Path | None)
                f"{m['ranging_ms']:.2f} ms, tracker {m['tracker_ms']:.2f} ms, total {m['total_ms']:.1f} ms "
                f"(target ≤ {result['targets']['total_ms']:.0f}); ONNX {result['onnx_detect_ms']:.1f} ms vs "
                f"ultralytics predict {result['baseline_ultralytics_predict_ms']:.1f} ms; written {out}")
+    if coco_ssdlite:
+        c = result["coco_ssdlite"]
+        click.echo(f"coco-ssdlite (sliced, {c['passes']} passes): {c['sliced_detect_ms']:.1f} ms vs whole frame "
+                   f"{c['whole_frame_detect_ms']:.1f} ms; pipeline total {c['pipeline_median_ms']['total_ms']:.1f} ms")
 
 
 @bench.command("loop")
