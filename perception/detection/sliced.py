@@ -10,7 +10,8 @@ range r is ``453 · 1.75 / r`` px tall: 159 px at 5 m, 79 at 10, 53 at 15, 40 at
 :class:`SlicedDetector` therefore runs the network several times per frame:
 
 * **Near tier** — the whole frame as two overlapping 360 × 360 squares (× 0.83, no aspect change): people
-  from ≈ 3 m (the 360 px frame height) down to ≈ 10 m.
+  from where their feet leave the frame (``f · 1.556 m / 180 px`` ≈ 3.9 m; nearer, the box is cut by the
+  frame as it is for any detector) to ≈ 15 m.
 * **Band tiers** — rows of overlapping square tiles around the horizon, each tile resized to 300 × 300,
   i.e. zoomed. The horizon is where distant pedestrians stand: their feet are ``f · h_cam / r`` px below
   it (1.556 m camera: 28 px at 25 m, 47 px at 15 m, 71 px at 10 m), their heads a few px above. See
@@ -179,11 +180,13 @@ def road_band_layout(frame_hw_px: tuple = (360, 640)) -> SliceLayout:
     tiers, sized for a 640 × 360 frame with f ≈ 453 px and scaled with the frame height for others:
 
     * 224 px tiles (× 1.34 zoom; a 15 m adult ≈ 71 px, a 25 m one ≈ 44 px of the input), top 90 px
-      above the horizon (rows 90–314 at 360 px: heads of everyone beyond 3 m, feet down to ≈ 5 m), four
-      across the whole width (≥ 64 px overlap: a 10 m adult is 22 px wide);
+      above the horizon (rows 90–314 at 360 px: the heads of adults from 1 m on, the feet of everyone
+      beyond ≈ 5.3 m), four across the whole width (≥ 64 px overlap, 85 px in fact: a 10 m adult is 23 px
+      wide, a 6 m one 38 px, so each lies whole in one tile);
     * 160 px tiles (× 1.88; a 20 m adult ≈ 75 px, a 25 m one ≈ 61 px), top 64 px above the horizon
-      (rows 116–276: feet down to ≈ 9 m), three over the middle 400 px (120–520): at 20–25 m those
-      columns are ±8–11 m either side of the optical axis, the road and both pavements.
+      (rows 116–276: the feet of everyone beyond ≈ 7.3 m), three over the middle 400 px (120–520, 40 px
+      overlap): at 20–25 m those columns are ±9–11 m either side of the optical axis, the road and both
+      pavements; pedestrians farther out sideways are not in the car's path.
 
     Parameters
     ----------
@@ -346,8 +349,10 @@ class SlicedDetector:
         Passes; its ``frame_hw_px`` must be the size of the frames given to :meth:`detect`.
     min_score : float
         Boxes below this score are dropped before merging, in [0, 1]. Default :data:`DEFAULT_MIN_SCORE`
-        (0.5): on the twin's static test the zoomed tiles score the pedestrians ≈ 0.6–1.0, while the
-        false boxes (poles, windows, lamps at night) mostly stay under 0.5.
+        (0.3, the realism check's "found" score). On the twin's static test (3 seeds × 5 ranges × 75
+        frames per lighting) every day frame has exactly one box at 0.3, 0.4 and 0.5 alike (the
+        pedestrian), and at 0.3 dusk and night have 2 false boxes in 2 250 frames; raising it to 0.5
+        would cost 146 of the 954 dusk frames with a detection and 133 of the 1 105 night ones.
     iou, cover_ios, edge_margin_px : float
         Merge parameters (:func:`merge_boxes`): IoU above which boxes are the same person (0.5); share of a
         box that another must cover to be the same person or to stand for a cut fragment (0.6); px within

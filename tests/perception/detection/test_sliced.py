@@ -6,7 +6,6 @@ back exactly, and one that a tile edge cuts comes back as a fragment, as a real 
 One slow test renders the twin's static scene and runs the real network.
 """
 import math
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -173,7 +172,8 @@ def test_uncovered_fragments_side_cut_kept_bottom_cut_dropped():
     bottom = (400, 230, 420, 300)                     # feet below the tiles' bottom edge (y 260)
     assert det.detect(_frame(bottom)) == []
     # the same fragments with a whole box from a bigger pass: only the whole one
-    found = [(Box2D(400, 230, 420, 260, 0.95), (320, 100, 480, 260)), (Box2D(399, 229, 421, 301, 0.6), (0, 0, 640, 360))]
+    found = [(Box2D(400, 230, 420, 260, 0.95), (320, 100, 480, 260)),
+             (Box2D(399, 229, 421, 301, 0.6), (0, 0, 640, 360))]
     assert merge_boxes(found, (H, W)) == [Box2D(399, 229, 421, 301, 0.6)]
 
 
