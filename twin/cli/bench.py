@@ -79,13 +79,16 @@ def skin(out: Path, frames: int, repeats: int) -> None:
               help="Frames timed (paper static scene, rendered before timing).")
 @imgsz_option("Detector input size of an ultralytics .pt, px (multiple of 32; default 416).")
 @model_options()
-def perception(out: Path, frames: int, imgsz: int | None, **model_opts) -> None:
+@click.option("--coco-ssdlite", "coco_ssdlite", is_flag=True, default=False,
+              help="Also time the sliced COCO SSDLite (coco_ssdlite block) against the whole-frame SSDLite.")
+def perception(out: Path, frames: int, imgsz: int | None, coco_ssdlite: bool, **model_opts) -> None:
     """Per-frame latency of detector, 3D box and tracker; ONNX backend vs ultralytics predict (ultralytics-family
     detectors)."""
     from twin.bench.perception import bench_perception
     camera_models(model_opts)         # a bad weights file is refused before any frame is rendered
     try:
-        result = bench_perception(frames=frames, imgsz=imgsz, models=model_choice(model_opts))
+        result = bench_perception(frames=frames, imgsz=imgsz, models=model_choice(model_opts),
+                                  coco_ssdlite=coco_ssdlite)
     except _weights_error() as err:
         raise click.ClickException(str(err)) from None
     _write(out, result)
@@ -95,6 +98,10 @@ def perception(out: Path, frames: int, imgsz: int | None, **model_opts) -> None:
     click.echo(f"per frame (median): detector {m['detector_ms']:.1f} ms, 3D {m['box3d_ms']:.1f} ms, ranging "
                f"{m['ranging_ms']:.2f} ms, tracker {m['tracker_ms']:.2f} ms, total {m['total_ms']:.1f} ms "
                f"(target ≤ {result['targets']['total_ms']:.0f}){backends}; written {out}")
+    if coco_ssdlite:
+        c = result["coco_ssdlite"]
+        click.echo(f"coco-ssdlite (sliced, {c['passes']} passes): {c['sliced_detect_ms']:.1f} ms vs whole frame "
+                   f"{c['whole_frame_detect_ms']:.1f} ms; pipeline total {c['pipeline_median_ms']['total_ms']:.1f} ms")
 
 
 @bench.command("loop")
