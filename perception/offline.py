@@ -32,6 +32,14 @@ def cache_dir() -> Path:
     return Path(base) / "mkz-twin"
 
 
+def usable_cpus() -> int:
+    """The CPU cores this process may run on (``os.sched_getaffinity`` where the platform has it), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def configure_ultralytics() -> Path:
     """Set the offline environment for ultralytics (idempotent); returns its config folder."""
     global _CONFIGURED
@@ -48,8 +56,9 @@ def configure_ultralytics() -> Path:
         import ultralytics  # noqa: F401  (after the environment is set)
         import ultralytics.utils.torch_utils as torch_utils
         from ultralytics import settings
-        # ultralytics resets torch to cpu_count − 1 threads on every device selection (1 on a 2-core machine)
-        torch_utils.NUM_THREADS = os.cpu_count() or 1
+        # ultralytics resets torch to cpu_count − 1 threads on every device selection (1 on a 2-core machine);
+        # the cores this process may run on (taskset / sched_setaffinity), not the machine's
+        torch_utils.NUM_THREADS = usable_cpus()
         wanted = {"sync": False, "tensorboard": False, "wandb": False, "mlflow": False, "clearml": False,
                   "comet": False, "dvc": False, "neptune": False, "raytune": False, "vscode_msg": False,
                   "openvino_msg": False, "weights_dir": str(cfg / "weights"), "runs_dir": str(cfg / "runs"),
