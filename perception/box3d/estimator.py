@@ -105,8 +105,85 @@ def _jsonable(obj):
     return json.loads(json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
 
+class Box3DInference:
+    """What every 3D-box estimator shares: run-time option checks, the network pass of its crops,
+    :meth:`solve` and :meth:`estimate`.
+
+    A subclass (a dataclass) provides ``net`` (returning orientation, bin logits and dimension residual),
+    ``multibin``, ``mean_dims_hwl_m``, ``horizontal``, ``refine_iters``, ``truncation_margin_px``,
+    :attr:`crop_hw_px`, ``predict_crops`` and the crop hook :meth:`_crop`.
+    """
+
+    def _check_runtime_options(self) -> None:
+        """ValueError unless ``horizontal``, ``refine_iters`` and ``truncation_margin_px`` are allowed values."""
+        if self.horizontal not in ("sides", "center"):
+            raise ValueError(f"horizontal={self.horizontal!r}: allowed 'sides' or 'center'")
+        if not isinstance(self.refine_iters, int) or self.refine_iters < 0:
+            raise ValueError(f"refine_iters={self.refine_iters!r}: allowed integers ≥ 0")
+        if not (math.isfinite(self.truncation_margin_px) and self.truncation_margin_px >= 0):
+            raise ValueError(f"truncation_margin_px={self.truncation_margin_px!r}: allowed range [0, inf) px")
+
+    def _crop(self, img: np.ndarray, boxes_px: np.ndarray) -> np.ndarray:
+        """The network's uint8 crops ``(N, H, W, 3)`` of validated boxes in a validated frame (per class)."""
+        raise NotImplementedError
+
+    def _predict_normalised(self, crops_uint8, arg_name: str, normalise) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``predict_crops``'s body: check the crops (``arg_name`` names them in the message), run the net on
+        ``normalise(crops)`` and decode (:func:`decode_head_outputs`)."""
+        crops = np.asarray(crops_uint8)
+        hw = self.crop_hw_px
+        if crops.ndim != 4 or tuple(crops.shape[1:]) != (*hw, 3) or crops.dtype != np.uint8:
+            raise ValueError(f"{arg_name}: expected (N, {hw[0]}, {hw[1]}, 3) uint8, "
+                             f"got {crops.shape} {crops.dtype}")
+        if len(crops) == 0:
+            return np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+        self.net.eval()
+        with torch.inference_mode():
+            orient, conf, dres = self.net(normalise(crops))
+        return decode_head_outputs(orient, conf, dres, self.mean_dims_hwl_m, self.multibin)
+
+    def solve(self, box_px, dims_hwl_m, alpha_rad: float, camera: PinholeCamera) -> tuple:
+        """Place one box given its dimensions and observation angle (:func:`solve_box` with this estimator's
+        run-time options).
+
+        Returns
+        -------
+        tuple
+            ``(TranslationSolution, rotation_y_rad, truncated)``.
+        """
+        return solve_box(box_px, dims_hwl_m, alpha_rad, camera, horizontal=self.horizontal,
+                         refine_iters=self.refine_iters, truncation_margin_px=self.truncation_margin_px)
+
+    def estimate(self, rgb: np.ndarray, boxes: np.ndarray, camera: PinholeCamera) -> list[Box3D]:
+        """3D boxes of the 2D boxes in one frame.
+
+        Parameters
+        ----------
+        rgb : numpy.ndarray, shape (H, W, 3), uint8
+            The frame (RGB), of the camera's size.
+        boxes : numpy.ndarray, shape (N, 4)
+            2D boxes ``(x_min, y_min, x_max, y_max)``, px (pixel edges as bounds).
+        camera : PinholeCamera
+            Intrinsics of the frame.
+
+        Returns
+        -------
+        list of Box3D
+            One per box, in order.
+        """
+        img, b = check_frame_and_boxes(rgb, boxes, camera)
+        if len(b) == 0:
+            return []
+        dims, alpha, prob = self.predict_crops(self._crop(img, b))
+        out = []
+        for i in range(len(b)):
+            solved = self.solve(b[i], dims[i], float(alpha[i]), camera)
+            out.append(box3d_from_prediction(b[i], dims[i], float(alpha[i]), float(prob[i]), *solved))
+        return out
+
+
 @dataclass
-class Box3DEstimator:
+class Box3DEstimator(Box3DInference):
     """Dimensions, orientation and position of pedestrians from their 2D boxes.
 
     Parameters
@@ -144,17 +221,9 @@ class Box3DEstimator:
     def __post_init__(self):
         if not isinstance(self.net, Box3DNet):
             raise TypeError(f"net: expected a Box3DNet, got {type(self.net).__name__}")
-        d = np.asarray(self.mean_dims_hwl_m, dtype=float)
-        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
-            raise ValueError(f"mean_dims_hwl_m={self.mean_dims_hwl_m!r}: allowed 3 values in (0, inf) m")
-        self.mean_dims_hwl_m = tuple(float(v) for v in d)
+        self.mean_dims_hwl_m = check_mean_dims(self.mean_dims_hwl_m)
         self.multibin = MultiBin(self.net.n_bins, float(self.overlap_rad))
-        if self.horizontal not in ("sides", "center"):
-            raise ValueError(f"horizontal={self.horizontal!r}: allowed 'sides' or 'center'")
-        if not isinstance(self.refine_iters, int) or self.refine_iters < 0:
-            raise ValueError(f"refine_iters={self.refine_iters!r}: allowed integers ≥ 0")
-        if not (math.isfinite(self.truncation_margin_px) and self.truncation_margin_px >= 0):
-            raise ValueError(f"truncation_margin_px={self.truncation_margin_px!r}: allowed range [0, inf) px")
+        self._check_runtime_options()
         self.net.eval()
 
     # ---------------------------------------------------------------- construction and files
@@ -263,63 +332,56 @@ class Box3DEstimator:
         bin_confidence : numpy.ndarray, shape (N,)
             Softmax probability of the chosen bin.
         """
-        crops = np.asarray(crops_uint8)
-        if crops.ndim != 4 or tuple(crops.shape[1:]) != (*self.crop_hw_px, 3) or crops.dtype != np.uint8:
-            raise ValueError(f"crops_uint8: expected (N, {self.crop_hw_px[0]}, {self.crop_hw_px[1]}, 3) uint8, "
-                             f"got {crops.shape} {crops.dtype}")
-        if len(crops) == 0:
-            return np.zeros((0, 3)), np.zeros(0), np.zeros(0)
-        self.net.eval()
-        with torch.inference_mode():
-            orient, conf, dres = self.net(normalise_crops(crops))
-        orient, conf, dres = orient.double().numpy(), conf.double().numpy(), dres.double().numpy()
-        dims = np.maximum(np.asarray(self.mean_dims_hwl_m)[None, :] + dres, _MIN_DIM_M)
-        alpha = np.atleast_1d(self.multibin.decode(conf, orient))
-        e = np.exp(conf - conf.max(axis=1, keepdims=True))
-        prob = (e / e.sum(axis=1, keepdims=True)).max(axis=1)
-        return dims, alpha, prob
+        return self._predict_normalised(crops_uint8, "crops_uint8", normalise_crops)
 
-    def solve(self, box_px, dims_hwl_m, alpha_rad: float, camera: PinholeCamera) -> tuple:
-        """Place one box given its dimensions and observation angle (:func:`solve_box` with this estimator's
-        run-time options).
-
-        Returns
-        -------
-        tuple
-            ``(TranslationSolution, rotation_y_rad, truncated)``.
-        """
-        return solve_box(box_px, dims_hwl_m, alpha_rad, camera, horizontal=self.horizontal,
-                         refine_iters=self.refine_iters, truncation_margin_px=self.truncation_margin_px)
-
-    def estimate(self, rgb: np.ndarray, boxes: np.ndarray, camera: PinholeCamera) -> list[Box3D]:
-        """3D boxes of the 2D boxes in one frame.
-
-        Parameters
-        ----------
-        rgb : numpy.ndarray, shape (H, W, 3), uint8
-            The frame (RGB), of the camera's size.
-        boxes : numpy.ndarray, shape (N, 4)
-            2D boxes ``(x_min, y_min, x_max, y_max)``, px (pixel edges as bounds).
-        camera : PinholeCamera
-            Intrinsics of the frame.
-
-        Returns
-        -------
-        list of Box3D
-            One per box, in order.
-        """
-        img, b = check_frame_and_boxes(rgb, boxes, camera)
-        if len(b) == 0:
-            return []
-        dims, alpha, prob = self.predict_crops(crop_boxes(img, b, self.crop_hw_px))
-        out = []
-        for i in range(len(b)):
-            solved = self.solve(b[i], dims[i], float(alpha[i]), camera)
-            out.append(box3d_from_prediction(b[i], dims[i], float(alpha[i]), float(prob[i]), *solved))
-        return out
+    def _crop(self, img: np.ndarray, boxes_px: np.ndarray) -> np.ndarray:
+        """:func:`perception.box3d.net.crop_boxes` at :attr:`crop_hw_px`."""
+        return crop_boxes(img, boxes_px, self.crop_hw_px)
 
 
 # ---------------------------------------------------------------- shared by every 3D-box estimator
+def check_mean_dims(mean_dims_hwl_m) -> tuple[float, float, float]:
+    """Class-average ``(h, w, l)`` as a tuple of floats; ValueError unless 3 finite values > 0 m."""
+    d = np.asarray(mean_dims_hwl_m, dtype=float)
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
+        raise ValueError(f"mean_dims_hwl_m={mean_dims_hwl_m!r}: allowed 3 values in (0, inf) m")
+    return tuple(float(v) for v in d)
+
+
+def decode_head_outputs(orient, conf, dres, mean_dims_hwl_m, multibin: MultiBin
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A Mousavian-style network's outputs → dimensions, observation angle and bin confidence (float64).
+
+    Parameters
+    ----------
+    orient : torch.Tensor, shape (N, bins, 2)
+        Unit ``(cos, sin)`` per bin.
+    conf : torch.Tensor, shape (N, bins)
+        Bin logits.
+    dres : torch.Tensor, shape (N, 3)
+        ``(h, w, l)`` residual from the class average, m.
+    mean_dims_hwl_m : sequence of float
+        The class average, m.
+    multibin : MultiBin
+        The bin layout the network was trained with.
+
+    Returns
+    -------
+    dims_hwl_m : numpy.ndarray, shape (N, 3)
+        Class average plus residual, each ≥ 0.05 m.
+    alpha_rad : numpy.ndarray, shape (N,)
+        :meth:`perception.box3d.multibin.MultiBin.decode` of the most confident bin.
+    bin_confidence : numpy.ndarray, shape (N,)
+        Softmax probability of the chosen bin.
+    """
+    orient, conf, dres = orient.double().numpy(), conf.double().numpy(), dres.double().numpy()
+    dims = np.maximum(np.asarray(mean_dims_hwl_m)[None, :] + dres, _MIN_DIM_M)
+    alpha = np.atleast_1d(multibin.decode(conf, orient))
+    e = np.exp(conf - conf.max(axis=1, keepdims=True))
+    prob = (e / e.sum(axis=1, keepdims=True)).max(axis=1)
+    return dims, alpha, prob
+
+
 def check_frame_and_boxes(rgb, boxes, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
     """Validate one frame and its 2D boxes (the input of every estimator's ``estimate``).
 

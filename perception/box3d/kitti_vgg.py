@@ -51,7 +51,6 @@ KITTI's ``P2``) and is refined through the solved centre.
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -62,14 +61,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from perception.box3d.estimator import (
-    Box3D,
-    box3d_from_prediction,
-    check_frame_and_boxes,
-    solve_box,
-)
+from perception.box3d.estimator import Box3DInference, check_mean_dims
 from perception.box3d.multibin import MultiBin
-from perception.camera_model import PinholeCamera
 from perception.errors import WeightsError
 from perception.model_info import ModelInfo, file_sha256
 
@@ -98,8 +91,6 @@ repository's ``torch_lib/class_averages.txt``: ≈ (1.7607, 0.6602, 0.8423)."""
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 """torchvision's ImageNet statistics, applied to channels 0, 1, 2 of the **BGR** crop (see the module notes)."""
-
-_MIN_DIM_M = 0.05
 
 
 def _head(hidden: int, n_out: int) -> nn.Sequential:
@@ -357,7 +348,7 @@ def normalise_bgr_crops(crops_bgr_uint8) -> torch.Tensor:
 
 # ---------------------------------------------------------------------------------------- estimator
 @dataclass
-class KittiBox3DEstimator:
+class KittiBox3DEstimator(Box3DInference):
     """3D boxes of pedestrians with a skhadem/3D-BoundingBox network (interface of ``Box3DEstimator``).
 
     Parameters
@@ -391,16 +382,8 @@ class KittiBox3DEstimator:
             raise TypeError(f"net: expected a KittiVggNet, got {type(self.net).__name__}")
         if self.net.bins != N_BINS:
             raise ValueError(f"net.bins={self.net.bins}: only {N_BINS} bins are supported")
-        d = np.asarray(self.mean_dims_hwl_m, dtype=float)
-        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
-            raise ValueError(f"mean_dims_hwl_m={self.mean_dims_hwl_m!r}: allowed 3 values in (0, inf) m")
-        self.mean_dims_hwl_m = tuple(float(v) for v in d)
-        if self.horizontal not in ("sides", "center"):
-            raise ValueError(f"horizontal={self.horizontal!r}: allowed 'sides' or 'center'")
-        if not isinstance(self.refine_iters, int) or self.refine_iters < 0:
-            raise ValueError(f"refine_iters={self.refine_iters!r}: allowed integers ≥ 0")
-        if not (math.isfinite(self.truncation_margin_px) and self.truncation_margin_px >= 0):
-            raise ValueError(f"truncation_margin_px={self.truncation_margin_px!r}: allowed range [0, inf) px")
+        self.mean_dims_hwl_m = check_mean_dims(self.mean_dims_hwl_m)
+        self._check_runtime_options()
         self.multibin = MultiBin(N_BINS, OVERLAP_RAD)
         self.net.eval()
 
@@ -457,59 +440,11 @@ class KittiBox3DEstimator:
         bin_confidence : numpy.ndarray, shape (N,)
             Softmax probability of the chosen bin.
         """
-        crops = np.asarray(crops_bgr_uint8)
-        if crops.ndim != 4 or tuple(crops.shape[1:]) != (*CROP_HW_PX, 3) or crops.dtype != np.uint8:
-            raise ValueError(f"crops_bgr_uint8: expected (N, {CROP_HW_PX[0]}, {CROP_HW_PX[1]}, 3) uint8, "
-                             f"got {crops.shape} {crops.dtype}")
-        if len(crops) == 0:
-            return np.zeros((0, 3)), np.zeros(0), np.zeros(0)
-        self.net.eval()
-        with torch.inference_mode():
-            orient, conf, dres = self.net(normalise_bgr_crops(crops))
-        orient, conf, dres = orient.double().numpy(), conf.double().numpy(), dres.double().numpy()
-        dims = np.maximum(np.asarray(self.mean_dims_hwl_m)[None, :] + dres, _MIN_DIM_M)
-        alpha = np.atleast_1d(self.multibin.decode(conf, orient))
-        e = np.exp(conf - conf.max(axis=1, keepdims=True))
-        prob = (e / e.sum(axis=1, keepdims=True)).max(axis=1)
-        return dims, alpha, prob
+        return self._predict_normalised(crops_bgr_uint8, "crops_bgr_uint8", normalise_bgr_crops)
 
-    def solve(self, box_px, dims_hwl_m, alpha_rad: float, camera: PinholeCamera) -> tuple:
-        """Place one box (:func:`perception.box3d.estimator.solve_box` with this estimator's options).
-
-        Returns
-        -------
-        tuple
-            ``(TranslationSolution, rotation_y_rad, truncated)``.
-        """
-        return solve_box(box_px, dims_hwl_m, alpha_rad, camera, horizontal=self.horizontal,
-                         refine_iters=self.refine_iters, truncation_margin_px=self.truncation_margin_px)
-
-    def estimate(self, rgb: np.ndarray, boxes: np.ndarray, camera: PinholeCamera) -> list[Box3D]:
-        """3D boxes of the 2D boxes in one frame.
-
-        Parameters
-        ----------
-        rgb : numpy.ndarray, shape (H, W, 3), uint8
-            The frame (RGB), of the camera's size.
-        boxes : numpy.ndarray, shape (N, 4)
-            2D boxes ``(x_min, y_min, x_max, y_max)``, px.
-        camera : PinholeCamera
-            Intrinsics of the frame.
-
-        Returns
-        -------
-        list of Box3D
-            One per box, in order.
-        """
-        img, b = check_frame_and_boxes(rgb, boxes, camera)
-        if len(b) == 0:
-            return []
-        dims, alpha, prob = self.predict_crops(crop_boxes_bgr(img, b))
-        out = []
-        for i in range(len(b)):
-            solved = self.solve(b[i], dims[i], float(alpha[i]), camera)
-            out.append(box3d_from_prediction(b[i], dims[i], float(alpha[i]), float(prob[i]), *solved))
-        return out
+    def _crop(self, img: np.ndarray, boxes_px: np.ndarray) -> np.ndarray:
+        """:func:`crop_boxes_bgr` (BGR, as the repository)."""
+        return crop_boxes_bgr(img, boxes_px)
 
 
 __all__ = ["KittiVggNet", "KittiBox3DEstimator", "load_3dbbox_checkpoint", "expected_state_shapes",

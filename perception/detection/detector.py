@@ -136,27 +136,28 @@ def _check_imgsz(v) -> int | tuple[int, int]:
     return hw
 
 
-def _weights_file(path, suffixes: tuple[str, ...]) -> Path:
-    """The absolute path of an existing, non-empty weights file with an allowed suffix, or WeightsError."""
+def _weights_path(path) -> Path:
+    """``path`` (str or os.PathLike, else TypeError) made absolute, ``~`` expanded and links resolved."""
     if not isinstance(path, (str, os.PathLike)):
         raise TypeError(f"weights path: expected str or os.PathLike, got {type(path).__name__}")
-    p = Path(path).expanduser().resolve()
+    return Path(path).expanduser().resolve()
+
+
+def _weights_file(path, suffixes: tuple[str, ...]) -> Path:
+    """The absolute path of an existing, non-empty weights file with an allowed suffix, or WeightsError.
+
+    The suffix is checked first (a wrong suffix is named even when the file is also missing), then
+    :func:`existing_file`'s checks.
+    """
+    p = _weights_path(path)
     if p.suffix.lower() not in suffixes:
         raise WeightsError(f"{p}: unknown weights suffix {p.suffix!r}; allowed {list(suffixes)}")
-    if not p.exists():
-        raise WeightsError(f"{p}: weights file does not exist")
-    if not p.is_file():
-        raise WeightsError(f"{p}: not a regular file")
-    if p.stat().st_size == 0:
-        raise WeightsError(f"{p}: weights file is empty")
-    return p
+    return existing_file(p)
 
 
 def existing_file(path) -> Path:
     """The absolute path of an existing, non-empty regular file (any suffix), or WeightsError."""
-    if not isinstance(path, (str, os.PathLike)):
-        raise TypeError(f"weights path: expected str or os.PathLike, got {type(path).__name__}")
-    p = Path(path).expanduser().resolve()
+    p = _weights_path(path)
     if not p.exists():
         raise WeightsError(f"{p}: weights file does not exist")
     if not p.is_file():

@@ -18,7 +18,6 @@ image's pixels (x right, y down), as :mod:`perception.detection.detector` return
 """
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 
@@ -27,6 +26,7 @@ import numpy as np
 
 from perception.detection.detector import Box2D
 from perception.errors import WeightsError
+from perception.model_info import file_sha256  # re-exported (in __all__)
 from perception.detection.yolo_decode import _check_image
 
 INPUT_PX = 300
@@ -38,15 +38,6 @@ SSDLITE_SHA256 = "5eb590e8b1b16f45f6a4c0fbf9065eaca7d796a32719fa0fe29674fd43636d
 INPUT_NAME = "image_tensor:0"
 OUTPUT_NAMES = ("num_detections:0", "detection_scores:0", "detection_boxes:0", "detection_classes:0")
 """Names of the graph's input and outputs (TensorFlow Object Detection API)."""
-
-
-def file_sha256(path) -> str:
-    """Hex sha256 of a file's bytes (read in 1 MiB blocks)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def boxes_to_pixels(boxes_yxyx: np.ndarray, width_px: int, height_px: int) -> np.ndarray:
