@@ -67,3 +67,29 @@ def test_variation_cases_run(user_tests):
 def test_perception_option_is_checked(user_tests):
     res = _pytest(str(user_tests), "--twin-perception", "radar", "--collect-only", cwd=user_tests.parent)
     assert res.returncode == 4 and "radar" in res.stderr
+
+
+MODEL_TESTS = f'''
+import pytest
+from twin.sensors.models import ModelOptionError
+
+CPNA = r"{NCAP / "CPNA.xosc"}"
+
+
+def test_a_bad_detector_keyword_names_the_option(twin_scenario, tmp_path):
+    with pytest.raises(ModelOptionError, match="--detector .*missing.pt"):
+        twin_scenario(CPNA, perception="camera", detector=str(tmp_path / "missing.pt"), Ego_speed_kph=20)
+
+
+def test_the_detector_option_reaches_the_fixture(twin_scenario):
+    with pytest.raises(ModelOptionError, match="--detector .*from_option.pt"):
+        twin_scenario(CPNA, perception="camera", Ego_speed_kph=20)
+'''
+
+
+def test_model_options_reach_the_fixture(tmp_path):
+    path = tmp_path / "test_user_models.py"
+    path.write_text(MODEL_TESTS)
+    res = _pytest(str(path), "--twin-detector", str(tmp_path / "from_option.pt"), cwd=tmp_path)
+    assert res.returncode == 0, res.stdout + res.stderr
+    assert "2 passed" in res.stdout
