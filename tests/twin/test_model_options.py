@@ -56,9 +56,10 @@ def test_brake_refuses_bad_model_options_before_any_work(tmp_path, args, needle)
     assert not out.exists()
 
 
-@pytest.mark.parametrize("command", [["brake"], ["scenario", "run", "FILE"], ["scenario", "sweep", "FILE"]])
+@pytest.mark.parametrize("command", [["brake"], ["scenario", "run", "FILE"], ["scenario", "sweep", "VARIATION"]])
 def test_model_options_need_the_camera(tmp_path, command):
-    command = [str(_cpna()) if c == "FILE" else c for c in command]
+    variation = next(NCAP.rglob("StandardRange/CPNA.xosc"))
+    command = [str(_cpna()) if c == "FILE" else str(variation) if c == "VARIATION" else c for c in command]
     out = tmp_path / "out"
     res = CliRunner().invoke(main, [*command, "--detector", COCO_SSDLITE, "--out", str(out)])
     assert res.exit_code == 2 and "--detector: apply to --perception camera only" in res.output, res.output
@@ -100,3 +101,26 @@ def test_sweep_resume_with_other_weights_is_refused(tmp_path, monkeypatch):
     assert kw is None and meta["models"]["detector"]["sha256"] == "aaaaaaaa" * 8
     kw, _ = cli_sweep._sweep_models({"detector": str(tmp_path / "w.pt")}, out)
     assert kw["detector"] == str((tmp_path / "w.pt").resolve()) and kw["detector_sha256"] == "aaaaaaaa" * 8
+
+
+@pytest.mark.parametrize("command", [
+    ["brake", "--perception", "camera"],
+    ["scenario", "run", "CPNA", "--perception", "camera"],
+    ["scenario", "sweep", "VARIATION", "--perception", "camera"],
+    ["hil", "--mode", "vehicle", "--video", "VIDEO", "--dry-run"],
+    ["eval-perception"],
+    ["bench", "perception"],
+    ["bench", "loop"],
+])
+def test_every_camera_command_refuses_a_corrupt_detector_before_any_work(tmp_path, command):
+    bad = tmp_path / "yolov5s.pt"
+    bad.write_bytes(b"PK\x03\x04 truncated zip" * 4)
+    (tmp_path / "drive.mp4").write_bytes(b"x")
+    fixtures = {"CPNA": str(_cpna()), "VIDEO": str(tmp_path / "drive.mp4"),
+                "VARIATION": str(next(NCAP.rglob("StandardRange/CPNA.xosc")))}
+    command = [fixtures.get(c, c) for c in command]
+    out = tmp_path / ("out.json" if command[0] == "bench" else "out")
+    res = CliRunner().invoke(main, [*command, "--detector", str(bad), "--out", str(out)])
+    assert res.exit_code == 2, res.output
+    assert f"--detector {bad}" in res.output and "yolov5s.pt" in res.output, res.output
+    assert not out.exists()
