@@ -38,7 +38,10 @@ Definitions (``docs/ncap.md``, "False activations"):
       observations nearest to it in each frame the tracker updated it, from its birth (within
       :data:`ASSOCIATION_GATE_M`);
       a detection *matches the pedestrian* when its box has IoU ≥ :data:`ATTRIBUTION_IOU` with a true
-      pedestrian box of its frame (the segmentation's visible box; no true box: no match). The track is the
+      pedestrian box of its frame (the segmentation's visible box; no true box: no match), or when it holds
+      at least :data:`ATTRIBUTION_CONTAINED` of that visible box and is at most :data:`ATTRIBUTION_MAX_AREA_RATIO`
+      times its area (a detector that boxes a partly hidden pedestrian whole, as the COCO SSDLite does with
+      the child stepping out behind the parked cars). The track is the
       pedestrian's when at least :data:`MIN_MATCHED_SHARE` of the detections that fed it up to that frame
       match; otherwise the brake was driven by unmatched detections.
 
@@ -61,6 +64,12 @@ MIN_VISIBLE_HEIGHT_PX = float(MIN_BOX_HEIGHT_PX)
 """Smallest projected (clipped) box height of a pedestrian in view, px (the detector scoring's 20 px)."""
 ATTRIBUTION_IOU = 0.3
 """IoU with a true pedestrian box from which a detection counts as the pedestrian's (for attribution)."""
+ATTRIBUTION_CONTAINED = 0.5
+"""Share of a true (visible) pedestrian box inside a detection from which the detection also counts as the
+pedestrian's: the pedestrian boxed whole while partly hidden."""
+ATTRIBUTION_MAX_AREA_RATIO = 6.0
+"""Largest detection area, in true visible box areas, for the containment rule (a box on a whole parked car
+that holds a sliver of the pedestrian is no match)."""
 MIN_MATCHED_SHARE = 0.5
 """Share of a track's detections that must match the pedestrian for the track to be the pedestrian's."""
 ASSOCIATION_GATE_M = 3.0
@@ -138,6 +147,28 @@ class _Fed:
     iou: float
     score: float
     range_m: float
+    matched: bool = False
+
+
+def matches_truth(box_xyxy, truth_boxes) -> tuple[float, bool]:
+    """(best IoU, whether the detection box matches a true pedestrian box) under the attribution rule:
+    IoU ≥ :data:`ATTRIBUTION_IOU`, or holding ≥ :data:`ATTRIBUTION_CONTAINED` of a true box while at most
+    :data:`ATTRIBUTION_MAX_AREA_RATIO` times its area."""
+    b = np.asarray(box_xyxy, dtype=float)
+    area_b = max(0.0, b[2] - b[0]) * max(0.0, b[3] - b[1])
+    best_iou, matched = 0.0, False
+    for t in truth_boxes:
+        t = np.asarray(t, dtype=float)
+        area_t = max(0.0, t[2] - t[0]) * max(0.0, t[3] - t[1])
+        iw = max(0.0, min(b[2], t[2]) - max(b[0], t[0]))
+        ih = max(0.0, min(b[3], t[3]) - max(b[1], t[1]))
+        inter = iw * ih
+        union = area_b + area_t - inter
+        iou = inter / union if union > 0 else 0.0
+        best_iou = max(best_iou, iou)
+        held = area_t > 0 and inter / area_t >= ATTRIBUTION_CONTAINED and area_b <= ATTRIBUTION_MAX_AREA_RATIO * area_t
+        matched = matched or iou >= ATTRIBUTION_IOU or held
+    return best_iou, matched
 
 
 class CameraAttribution:
@@ -165,7 +196,6 @@ class CameraAttribution:
         """Record one frame (``rec``: :class:`~twin.sensors.camera_range.FrameRecord`; ``labels``: the
         frame's :func:`~twin.sensors.ground_truth.pedestrian_labels`, None without ground truth)."""
         from controllers.range_gate import pedestrian_estimates
-        from perception.detection.yolo_decode import box_iou
         loop, stamp = self.loop, float(rec.stamp_s)
         truth = [lb["bbox_visible"] for lb in (labels or []) if lb.get("bbox_visible") is not None]
         if self.truth_visible_from_s is None and any(b[3] - b[1] >= MIN_VISIBLE_HEIGHT_PX for b in truth):
@@ -173,9 +203,9 @@ class CameraAttribution:
         obs = [o for o in rec.result.observations if o.position_car_m is not None]
         fed_obs = []
         for o in obs:
-            iou = float(box_iou(np.array([o.box.xyxy]), np.array(truth)).max()) if truth else 0.0
+            iou, matched = matches_truth(o.box.xyxy, truth)
             rng = float(o.position_car_m[0]) - loop.mount_x_m
-            fed_obs.append(_Fed(stamp, iou, float(getattr(o.box, "score", math.nan)), rng))
+            fed_obs.append(_Fed(stamp, iou, float(getattr(o.box, "score", math.nan)), rng, matched))
         tracker = loop.pipeline.tracker
         for track_id, lon, lat in self._updated_tracks(tracker, rec, stamp):
             best, best_d = None, ASSOCIATION_GATE_M
@@ -243,7 +273,7 @@ class CameraAttribution:
             out["source"] = "observation"
             what = f"a detection of the frame at {key:.2f} s"
         n = len(fed)
-        k = sum(1 for f in fed if f.iou >= ATTRIBUTION_IOU)
+        k = sum(1 for f in fed if f.matched)
         out.update(detections=n, matched=k)
         if n == 0:
             out["text"] = f"{what}: no detection recorded as feeding it"
@@ -252,7 +282,7 @@ class CameraAttribution:
         scores = [f.score for f in fed if math.isfinite(f.score)]
         rngs = [f.range_m for f in fed]
         out["text"] = (f"{what}: {k} of {n} detections that fed it match a true pedestrian box "
-                       f"(IoU >= {ATTRIBUTION_IOU:g})"
+                       f"(IoU >= {ATTRIBUTION_IOU:g}, or holding >= {ATTRIBUTION_CONTAINED:g} of it)"
                        + (f", scores {min(scores):.2f}-{max(scores):.2f}" if scores else "")
                        + f", ranges {min(rngs):.1f}-{max(rngs):.1f} m")
         return out
@@ -420,4 +450,5 @@ def count(verdicts: Sequence[Mapping[str, Any]]) -> tuple[int, int]:
 
 
 __all__ = ["FalseActivationMonitor", "CameraView", "CameraAttribution", "false_activation_verdict", "count",
-           "DRIVER_HOLD_BRAKE_NM", "MIN_VISIBLE_HEIGHT_PX", "ATTRIBUTION_IOU", "MIN_MATCHED_SHARE", "CAUSES"]
+           "DRIVER_HOLD_BRAKE_NM", "MIN_VISIBLE_HEIGHT_PX", "ATTRIBUTION_IOU", "ATTRIBUTION_CONTAINED",
+           "ATTRIBUTION_MAX_AREA_RATIO", "matches_truth", "MIN_MATCHED_SHARE", "CAUSES"]

@@ -262,3 +262,14 @@ def test_twin_brake_metrics_have_the_false_activation(user_controller, tmp_path)
     fa = json.loads((tmp_path / "user" / "metrics.json").read_text())["false_activation"]
     assert fa == user["false_activation"]
     assert fa["flagged"] is True and fa["cause"] == "before_visible" and fa["time_s"] == pytest.approx(1.0)
+
+
+def test_attribution_counts_a_partly_hidden_pedestrian_boxed_whole():
+    from twin.scenarios.false_activation import matches_truth
+    child_visible = [100.0, 60.0, 112.0, 75.0]                    # the head and shoulders past a parked car
+    assert matches_truth([98.0, 58.0, 114.0, 100.0], [child_visible])[1]        # boxed whole: IoU 0.27, holds all
+    assert not matches_truth([40.0, 50.0, 180.0, 110.0], [child_visible])[1]    # the whole parked car: too large
+    assert not matches_truth([300.0, 60.0, 312.0, 75.0], [child_visible])[1]    # elsewhere
+    assert not matches_truth([98.0, 58.0, 114.0, 100.0], [])[1]                 # no true box: no match
+    iou, ok = matches_truth(child_visible, [child_visible])
+    assert ok and iou == 1.0
