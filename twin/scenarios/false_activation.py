@@ -185,6 +185,9 @@ class CameraAttribution:
         self.loop = loop
         self.truth_visible_from_s: Optional[float] = None
         """First frame whose segmentation gives a pedestrian a visible box ≥ :data:`MIN_VISIBLE_HEIGHT_PX` tall."""
+        self.detected_from_s: Optional[float] = None
+        """First frame with a detection that matches a true pedestrian box (the attribution rule): the camera
+        saw the pedestrian then, however small it was (a sliced detector finds people under the 20 px rule)."""
         self.fed: dict[int, list[_Fed]] = {}
         """Detections that fed each track id, in frame order."""
         self.conflict_source: dict[float, tuple] = {}
@@ -206,6 +209,8 @@ class CameraAttribution:
             iou, matched = matches_truth(o.box.xyxy, truth)
             rng = float(o.position_car_m[0]) - loop.mount_x_m
             fed_obs.append(_Fed(stamp, iou, float(getattr(o.box, "score", math.nan)), rng, matched))
+            if matched and self.detected_from_s is None:
+                self.detected_from_s = stamp
         tracker = loop.pipeline.tracker
         for track_id, lon, lat in self._updated_tracks(tracker, rec, stamp):
             best, best_d = None, ASSOCIATION_GATE_M
@@ -340,11 +345,14 @@ class FalseActivationMonitor:
 
     @property
     def visible_from_s(self) -> Optional[float]:
-        """``pedestrian_visible_from_s``: the earlier of the geometric test and a camera frame's truth box."""
+        """``pedestrian_visible_from_s``: the earliest of the geometric test, a camera frame's truth box and a
+        camera frame's detection that matches the truth (the camera demonstrably saw the pedestrian)."""
         if not self.vru:
             return None
+        att = self.attribution
         times = [t for t in (self.geometry_visible_from_s,
-                             self.attribution.truth_visible_from_s if self.attribution is not None else None)
+                             att.truth_visible_from_s if att is not None else None,
+                             att.detected_from_s if att is not None else None)
                  if t is not None]
         return min(times) if times else None
 
@@ -394,6 +402,7 @@ class FalseActivationMonitor:
         }
         if self.attribution is not None:
             out["camera_truth_visible_from_s"] = _r(self.attribution.truth_visible_from_s)
+            out["camera_detected_from_s"] = _r(self.attribution.detected_from_s)
             att = self.onset_attribution or {}
             out["false_activation_track_id"] = att.get("track_id")
         return out
