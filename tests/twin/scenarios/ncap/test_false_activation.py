@@ -273,3 +273,16 @@ def test_attribution_counts_a_partly_hidden_pedestrian_boxed_whole():
     assert not matches_truth([98.0, 58.0, 114.0, 100.0], [])[1]                 # no true box: no match
     iou, ok = matches_truth(child_visible, [child_visible])
     assert ok and iou == 1.0
+
+
+def test_a_detection_matching_the_truth_proves_the_pedestrian_visible():
+    from types import SimpleNamespace
+    from twin.scenarios.false_activation import FalseActivationMonitor
+    seen = SimpleNamespace(truth_visible_from_s=None, detected_from_s=0.8, judge=lambda stamp: {"unmatched": False})
+    mon = FalseActivationMonitor(view=None, vru=True, attribution=seen)
+    mon.control(1.0, _Cmd(0.3), conflict_frame_s=0.9)                  # brakes before the 20 px rule would pass
+    assert mon.visible_from_s == 0.8 and mon.causes() == []
+    unseen = SimpleNamespace(truth_visible_from_s=None, detected_from_s=None, judge=lambda stamp: {"unmatched": False})
+    mon = FalseActivationMonitor(view=None, vru=True, attribution=unseen)
+    mon.control(1.0, _Cmd(0.3), conflict_frame_s=0.9)
+    assert mon.causes() == ["before_visible"]
