@@ -24,7 +24,12 @@ STAGES = ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms")
 def usable_boxes(boxes: list) -> list:
     """The boxes with a positive width and height (px): any detector may return a box collapsed to a line
     where it clips at the image border, and such a box can be neither cropped nor ranged."""
-    return [b for b in boxes if b.width_px > 0.0 and b.height_px > 0.0]
+    keep = []
+    for b in boxes:
+        x0, y0, x1, y1 = (float(v) for v in b.xyxy)
+        if x1 > x0 and y1 > y0:
+            keep.append(b)
+    return keep
 
 
 @dataclass(frozen=True)
