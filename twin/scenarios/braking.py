@@ -36,6 +36,7 @@ from controllers.lateral import LateralConfig, LateralController, LateralMeasure
 from controllers.longitudinal import RangeMeasurement
 from twin.loop import STOPPED_SPEED_MPS, LoopResult, Rates, Standstill, Task, passed, run_loop
 from twin.scenarios.camera_loop import CameraLoop, camera_pedestrian
+from twin.sensors.models import models_metadata
 from twin.scenarios.false_activation import (CameraAttribution, CameraView, FalseActivationMonitor,
                                              false_activation_verdict)
 from twin.scene.compose import PedestrianPlacement, SceneSpec
@@ -499,7 +500,6 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
     if recorder is not None:
         extra = None
         if camera is not None:
-            from twin.sensors.models import models_metadata
             extra = {"models": models_metadata(camera.pipeline)}
         recorder.begin(twin, wheel_radius_m=twin.wheel_radius_m, feedforward_fraction=brake_feedforward(twin, cfg),
                        control_period_s=cfg.control_period_s, extra=extra)
