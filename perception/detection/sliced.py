@@ -248,7 +248,6 @@ def merge_boxes(found: list[tuple[Box2D, tuple[int, int, int, int]]], frame_hw_p
         return []
     h, w = frame_hw_px
     boxes = np.array([b.xyxy for b, _ in found], dtype=np.float64)
-    scores = np.array([b.score for b, _ in found], dtype=np.float64)
     tiles = np.array([t for _, t in found], dtype=np.float64)
     m = edge_margin_px
     cut_l = (tiles[:, 0] > 0) & (boxes[:, 0] <= tiles[:, 0] + m)

@@ -35,8 +35,8 @@ def bench_loop(rates_hz=(10.0, 15.0), models=None) -> dict:
     ``models``: a :class:`~twin.sensors.models.ModelChoice` (or its dict) for the camera; default the shipped ones.
     """
     from twin.scenarios.braking import BrakeScenario, run_brake
-    from twin.sensors.models import ModelChoice, load_models, models_record
-    models = load_models(ModelChoice.from_dict(models))
+    from twin.sensors.models import as_loaded, models_record
+    models = as_loaded(models)
     base = run_brake(BrakeScenario())
     base_rtf = base.trace[-1, 0] / base.wall_time_s
     runs = {}

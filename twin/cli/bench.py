@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from twin.cli.options import (Bounded, InputPath, bus_options, camera_models, imgsz_option, model_choice, model_options,
+from twin.cli.options import (Bounded, bus_options, camera_models, imgsz_option, model_choice, model_options,
                               out_file_option)
 
 CAN_TARGET_MS = 20.0

@@ -27,13 +27,11 @@ def build_vehicle_loop(cfg, bridge, frames: FrameSource, rig_kwargs: dict, perce
     ``(detector, box3d)``, a :class:`~twin.sensors.models.ModelChoice` (loaded for the frames' size), or None
     (the shipped ones)."""
     from twin.scene.compose import CameraRig
-    from twin.sensors.models import ModelChoice, load_models
+    from twin.sensors.models import as_loaded
     from twin.sensors.perception import make_pipeline
     rig = CameraRig(**rig_kwargs, width_px=frames.width_px, height_px=frames.height_px)
     camera = camera_from_rig(rig, frames.width_px, frames.height_px)
-    if not isinstance(models, tuple):
-        models = load_models(ModelChoice.from_dict(models), frame_hw=(frames.height_px, frames.width_px))
-    detector, box3d = models
+    detector, box3d = as_loaded(models, frame_hw=(frames.height_px, frames.width_px))
     pipeline = make_pipeline(camera, detector=detector, box3d=box3d, tracker=tracker)
     node = BrakeTestController(cfg, NOMINAL_WHEEL_RADIUS_M, 0.0)
     return VehicleLoop(bridge, frames, pipeline, node, VehicleConfig(perception_deadline_s=perception_deadline_s),

@@ -182,8 +182,8 @@ def replay(log, cfg, stage: str, out: Path, tolerance: Optional[dict] = None, pl
     info: dict = {}
     record = None
     if stage == "perception":
-        from twin.sensors.models import ModelChoice, load_models, models_record
-        loaded = models if isinstance(models, tuple) else load_models(ModelChoice.from_dict(models))
+        from twin.sensors.models import as_loaded, models_record
+        loaded = as_loaded(models)
         record = models_record(*loaded)
         if not isinstance(log, CarLog):
             models = loaded

@@ -88,12 +88,6 @@ def _shipped_detector_info(det) -> ModelInfo:
                      letterbox_shape(FRAME_HW_PX, DEFAULT_IMGSZ), "person", int(getattr(det, "person_index", 0)))
 
 
-def _shipped_box3d_info(b3) -> ModelInfo:
-    from twin.sensors.perception import DEFAULT_BOX3D
-    return ModelInfo("box3d", str(DEFAULT_BOX3D.resolve()), file_sha256(DEFAULT_BOX3D), "twin-box3d",
-                     tuple(b3.crop_hw_px), str(getattr(b3, "class_name", "person")), -1)
-
-
 def _load_detector(choice: ModelChoice, frame_hw):
     if choice.detector is None:
         if choice.detector_class is not None and choice.detector_class.strip().lower() not in ("person", "0"):
@@ -102,7 +96,7 @@ def _load_detector(choice: ModelChoice, frame_hw):
                                    "--detector to pick another class")
         from twin.sensors.perception import make_detector
         det = make_detector(frame_hw=tuple(frame_hw))
-        det.info = _shipped_detector_info(det)
+        det.info = _shipped_detector_info(det)   # the letterboxed input of the camera frame (416×256), not 416²
         return det
     if choice.detector == COCO_SSDLITE:
         if choice.detector_class is not None and choice.detector_class.strip().lower() not in ("person", "1"):
@@ -130,9 +124,7 @@ def _load_detector(choice: ModelChoice, frame_hw):
 def _load_box3d(choice: ModelChoice):
     if choice.box3d is None:
         from twin.sensors.perception import make_box3d
-        b3 = make_box3d()
-        b3.info = _shipped_box3d_info(b3)
-        return b3
+        return make_box3d()                      # Box3DEstimator.load records its ModelInfo
     from perception.box3d.loading import open_box3d
     try:
         return open_box3d(choice.box3d)
@@ -163,6 +155,14 @@ def load_models(choice: ModelChoice | dict | None = None, frame_hw=FRAME_HW_PX, 
     return models
 
 
+def as_loaded(models, frame_hw=FRAME_HW_PX):
+    """``(detector, box3d)``: ``models`` itself when already loaded (a tuple), else :func:`load_models` of the
+    :class:`ModelChoice` (or its dict, or None: the shipped ones) for frames of ``frame_hw``."""
+    if isinstance(models, tuple):
+        return models
+    return load_models(ModelChoice.from_dict(models), frame_hw=frame_hw)
+
+
 def _stamp(path: str | None):
     """(size, mtime) of a file, so a changed file is loaded again; None for the shipped/named models."""
     if path is None or path == COCO_SSDLITE:
@@ -191,4 +191,4 @@ def models_metadata(pipeline) -> str:
     return json.dumps(models_record(pipeline.detector, pipeline.box3d), sort_keys=True)
 
 
-__all__ = ["models_metadata", "COCO_SSDLITE", "ModelChoice", "ModelOptionError", "load_models", "models_record", "info_of"]
+__all__ = ["models_metadata", "COCO_SSDLITE", "ModelChoice", "ModelOptionError", "load_models", "as_loaded", "models_record", "info_of"]

@@ -217,7 +217,7 @@ def _divisible(x: float, divisor: int = 8) -> int:
 
 
 def _parse_model(d: dict, ch: list[int]):
-    anchors, nc, gd, gw = d["anchors"], d["nc"], d["depth_multiple"], d["width_multiple"]
+    gd, gw = d["depth_multiple"], d["width_multiple"]
     layers, save, c2 = [], [], ch[-1]
     for i, (f, n, name, args) in enumerate(d["backbone"] + d["head"]):
         block = _BLOCKS[name]

@@ -659,8 +659,8 @@ def run_concrete(scenario_file, params: dict | None = None, perception: str = "t
     twin.reset(speed_mps=plan.speed_mps)
     loaded = None
     if perception == "camera":
-        from twin.sensors.models import ModelChoice, load_models
-        loaded = models if isinstance(models, tuple) else load_models(ModelChoice.from_dict(models))
+        from twin.sensors.models import as_loaded
+        loaded = as_loaded(models)
     task = NcapTask(twin, plan, aeb, perception, seed, controller, vru, models=loaded)
     recorder = None
     if log is not None and log.active:
