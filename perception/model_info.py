@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 
-DETECTOR_FAMILIES = ("yolov5-repo", "ultralytics", "onnx-yolov5", "onnx-ultralytics", "coco-ssdlite")
+DETECTOR_FAMILIES = ("yolov5-repo", "ultralytics", "onnx-yolov5", "onnx-ultralytics", "coco-ssdlite", "ssd-person")
 """Detector families:
 
 * ``yolov5-repo`` — a checkpoint of the original ultralytics/yolov5 repository (releases 6.x–7.0: a pickled
@@ -19,6 +19,8 @@ DETECTOR_FAMILIES = ("yolov5-repo", "ultralytics", "onnx-yolov5", "onnx-ultralyt
 * ``onnx-yolov5`` — an ONNX export with the YOLOv5 repository's output ``[1, N, 5 + nc]``;
 * ``onnx-ultralytics`` — an ONNX export with the ``ultralytics`` output ``[1, 4 + nc, N]``;
 * ``coco-ssdlite`` — the vendored COCO SSDLite-MobileNetV2 (TensorFlow Object Detection API), sliced.
+* ``ssd-person`` — the shipped SSDLite person detector: the COCO SSDLite fine-tuned on twin renders and real
+  video frames (:mod:`perception.detection.ssd_person`), one whole-frame pass.
 """
 BOX3D_FAMILIES = ("twin-box3d", "3d-boundingbox")
 """3D-box families: the project's own network (``mkz-box3d/1``) and skhadem/3D-BoundingBox's VGG19-bn layout."""

@@ -14,6 +14,10 @@ Families (:data:`FAMILIES`, the YOLO members of :data:`perception.model_info.DET
 ``onnx-yolov5`` / ``onnx-ultralytics``
     An ONNX export whose first output is ``[1, N, 5 + nc]`` (the YOLOv5 repository's) or ``[1, 4 + nc, N]``
     (``ultralytics``'). Run by :class:`~perception.detection.detector.OnnxDetector` (onnxruntime).
+``ssd-person``
+    The shipped SSDLite person detector (``assets/weights/ssdlite_person.onnx``, metadata
+    ``twin_family = ssd-person``) or a retrain of it. Run by
+    :class:`~perception.detection.ssd_person.SsdPersonDetector` (onnxruntime).
 
 :func:`sniff_family` decides from the file alone: for a PyTorch file it lists the pickle's global
 references with :mod:`pickletools` (nothing is unpickled or imported,
@@ -41,9 +45,10 @@ from perception.detection.pickle_scan import (is_data_global, is_torchscript, pi
                                               yolov5_kind, yolov5_refusal)
 from perception.detection.yolo_decode import LAYOUT_YOLOV5, detect_layout
 
-FAMILIES = ("yolov5-repo", "ultralytics", "onnx-yolov5", "onnx-ultralytics")
-"""The YOLO weights families :func:`sniff_family` tells apart."""
+FAMILIES = ("yolov5-repo", "ultralytics", "onnx-yolov5", "onnx-ultralytics", "ssd-person")
+"""The weights families :func:`sniff_family` tells apart."""
 FAMILY_BACKENDS = {"yolov5-repo": ("auto", "torch"), "ultralytics": ("auto", "ultralytics"),
+                   "ssd-person": ("auto", "onnxruntime"),
                    "onnx-yolov5": ("auto", "onnxruntime"), "onnx-ultralytics": ("auto", "onnxruntime", "ultralytics")}
 """Backends each family runs on; ``"auto"`` is the first other one."""
 BACKENDS = ("auto", "torch", "ultralytics", "onnxruntime")
@@ -117,6 +122,9 @@ def _sniff_onnx(p: Path) -> str:
         raise WeightsError(f"{p}: the COCO SSDLite-MobileNetV2 (TensorFlow Object Detection API export, NMS "
                            f"inside), not a YOLO detector; {_SSDLITE_HINT}")
     meta = sess.get_modelmeta().custom_metadata_map or {}
+    from perception.detection.ssd_person import FAMILY as SSD_PERSON
+    if meta.get("twin_family") == SSD_PERSON:
+        return SSD_PERSON
     if str(meta.get("end2end", "")).strip().lower() == "true":
         raise WeightsError(f"{p}: an end-to-end export (NMS inside the model); export with the raw head "
                            "(ultralytics nms=False / end2end=False)")
@@ -236,6 +244,14 @@ def open_detector(path, detector_class=None, conf: float = 0.25, iou: float = 0.
     if backend not in allowed:
         raise ValueError(f"backend={backend!r}: a {family!r} file runs on {list(allowed)}")
     p = existing_file(path)
+    if family == "ssd-person":
+        from perception.detection.ssd_person import SsdPersonDetector
+        det = SsdPersonDetector(p, conf=conf, iou=iou, threads=threads)
+        if detector_class is not None and str(detector_class).strip().lower() not in ("0", "person"):
+            raise WeightsError(f"{p}: no class {detector_class!r}; its only class is 0 'person'")
+        if imgsz is not None and tuple(det.input_hw) != ((imgsz, imgsz) if isinstance(imgsz, int) else tuple(imgsz)):
+            raise ValueError(f"imgsz={imgsz!r}: this model's input is fixed at {det.input_hw[0]}x{det.input_hw[1]}")
+        return det
     if family == "yolov5-repo":
         from perception.detection.yolov5_repo import Yolov5RepoDetector
         det = Yolov5RepoDetector(p, imgsz=imgsz, conf=conf, iou=iou, detector_class=detector_class, threads=threads)

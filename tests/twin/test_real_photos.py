@@ -65,3 +65,29 @@ def test_canvas_shrinks_the_photo_and_its_boxes_together():
     canvas, boxes = on_canvas(img, [(100, 200, 300, 1000), (400, 0, 500, 10), (490, 0, 500, 10)], 200)
     assert canvas.shape == (360, 640, 3)
     assert np.allclose(boxes, [(20, 200, 60, 360), (80, 160, 100, 162)])  # the last one is off the edge
+
+
+def test_video_frame_scoring_skips_duplicates_and_ignore_regions():
+    from twin.scenarios.real_photos import score_frame
+    persons = [(0, 0, 10, 30), (50, 0, 60, 30)]
+    ignore = [(100, 0, 110, 30)]
+    dets = [((0, 0, 10, 29), 0.9), ((0, 1, 10, 30), 0.8),          # the first person and a duplicate of it
+            ((101, 0, 111, 30), 0.7),                               # on the ignore region
+            ((200, 0, 210, 30), 0.6), ((50, 0, 60, 30), 0.2)]       # a false box; the second person too low
+    assert score_frame(dets, persons, ignore, 0.5) == {"persons": 2, "found": 1, "false_boxes": 1}
+    assert score_frame(dets, persons, ignore, 0.1)["found"] == 2
+
+
+def test_targets_are_judged_on_whole_photos_and_the_video():
+    from twin.scenarios.real_photos import targets
+    photos = {"by_size": {"full": {"share_found": 6 / 7, "false_boxes": 2}},
+              "photos": [{"size": "full"}] * 3 + [{"size": "canvas_360"}]}
+    t = targets(photos, {"recall": 0.79, "false_boxes_per_frame": 0.1})
+    assert t["whole_photos_found"]["met"] and t["whole_photos_false_per_photo"]["value"] == pytest.approx(2 / 3)
+    assert not t["video_recall"]["met"] and "video_recall" not in targets(photos, None)
+
+
+def test_video_and_no_video_together_are_refused(tmp_path):
+    res = CliRunner().invoke(main, ["eval-real-photos", "--out", str(tmp_path / "o"), "--no-video",
+                                    "--video", "assets/real/vtest.avi"])
+    assert res.exit_code == 2 and "--no-video" in res.output and not (tmp_path / "o").exists()

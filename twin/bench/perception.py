@@ -3,8 +3,9 @@
 Frames: the paper's static scene (one adult at 5–25 m) rendered once up front, so the timing covers
 perception only. Per frame we time the detector, the 3D-box network + solver, the range cues and the
 tracker (``PerceptionPipeline.process``). The raw baseline, measured on the same frames in the same run,
-is the ultralytics ``predict`` call alone; the ONNX backend (onnxruntime) runs the same weights on the
-same frames, and both backends' boxes are compared.
+is, for the shipped SSDLite person detector, its onnxruntime session alone on an input prepared up front
+(``baseline_onnx_session_ms``); for an ultralytics ``.pt`` the ``predict`` call alone, with the ONNX backend
+(onnxruntime) on the same weights and frames and both backends' boxes compared.
 
 With ``coco_ssdlite=True`` the report also has a ``coco_ssdlite`` block (:func:`bench_coco_ssdlite`): the
 sliced COCO SSDLite of ``--detector coco-ssdlite`` (:mod:`perception.detection.sliced`) against the plain
@@ -142,6 +143,12 @@ def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weight
         ultra = make_detector(path, backend="ultralytics", imgsz=imgsz)
         onnx = make_detector(path, backend="onnx", imgsz=imgsz)
         ultra.info = info
+    session_run = None
+    if info is not None and info.family == "ssd-person":   # raw baseline: the ONNX session on a prepared input
+        from perception.detection.ssd_person import letterbox
+        blobs = [np.ascontiguousarray((letterbox(img, det.input_hw)[0].astype(np.float32) / 127.5 - 1.0)
+                                      .transpose(2, 0, 1)[None]) for img in images]
+        session_run = lambda k: det.session.run(None, {"image": blobs[k % len(blobs)]})  # noqa: E731
     pipe = make_pipeline(camera, detector=ultra, box3d=box3d)
     for img in images[:warmup]:
         pipe.process(img, 0.0)
@@ -149,12 +156,16 @@ def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weight
             onnx.detect(img)
     pipe.reset()
     stage = {k: [] for k in ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms", "total_ms")}
-    raw_ms, onnx_ms, box_diffs, count_mismatch = [], [], [], 0
+    raw_ms, onnx_ms, box_diffs, count_mismatch, session_ms = [], [], [], 0, []
     for k, img in enumerate(images):
         res = pipe.process(img, k / 15.0)
         for key, v in res.timings_ms.items():
             stage[key].append(v)
         stage["total_ms"].append(res.total_ms)
+        if session_run is not None:
+            t0 = time.perf_counter()
+            session_run(k)
+            session_ms.append(1e3 * (time.perf_counter() - t0))
         if onnx is None:
             continue
         t0 = time.perf_counter()
@@ -191,6 +202,8 @@ def bench_perception(frames: int = 40, imgsz: int | None = None, detector_weight
         "pipeline_over_raw_predict_ratio": medians["total_ms"] / _median(raw_ms) if raw_ms else None,
         "backend_agreement": {"frames_with_different_box_count": count_mismatch if raw_ms else None,
                               "max_box_difference_px": max(box_diffs) if box_diffs else None},
+        "baseline_onnx_session_ms": _median(session_ms) if session_ms else None,
+        "pipeline_over_onnx_session_ratio": medians["total_ms"] / _median(session_ms) if session_ms else None,
         "targets": PERCEPTION_TARGETS,
         "meets_targets": bool(medians["total_ms"] <= PERCEPTION_TARGETS["total_ms"]),
         "machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),

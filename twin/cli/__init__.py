@@ -8,6 +8,7 @@ option sets and cross-option helpers), never another command module:
 ``twin.cli.scenes``       ``twin render``, ``twin dataset``
 ``twin.cli.perception``   ``twin train-detector``, ``train-box3d``, ``eval-perception``,
                           ``eval-realism``, ``eval-real-photos``
+``twin.cli.detector_data`` ``twin label-real``, ``mine-negatives``, ``train-ssd``, ``eval-negatives``
 ``twin.cli.lateral``      ``twin lane``, ``twin lateral-analysis``
 ``twin.cli.lanes``        ``twin eval-lanes``
 ``twin.cli.hil``          ``twin hil``, ``twin ecu``, ``twin can-decode``
@@ -73,11 +74,14 @@ def main() -> None:
 
 
 def _register() -> None:
-    from twin.cli import bench, brake, hil, lanes, lateral, perception, replay, scenario, scenes, sweep
+    from twin.cli import (bench, brake, detector_data, hil, lanes, lateral, perception, replay, scenario, scenes,
+                          sweep)
 
     main.add_command(brake.brake)
     for cmd in (scenes.render, scenes.dataset, perception.train_detector, perception.train_box3d,
                 perception.eval_perception, perception.eval_realism, perception.eval_real_photos,
+                detector_data.label_real, detector_data.mine_negatives, detector_data.train_ssd,
+                detector_data.eval_negatives,
                 lateral.lane, lateral.lateral_analysis, lanes.eval_lanes, hil.hil, hil.ecu, hil.can_decode,
                 bench.bench, scenario.scenario):
         main.add_command(cmd)

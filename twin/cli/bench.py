@@ -95,6 +95,9 @@ def perception(out: Path, frames: int, imgsz: int | None, coco_ssdlite: bool, **
     m = result["median_ms"]
     backends = (f"; ONNX {result['onnx_detect_ms']:.1f} ms vs ultralytics predict "
                 f"{result['baseline_ultralytics_predict_ms']:.1f} ms" if result["onnx_detect_ms"] is not None else "")
+    if result.get("baseline_onnx_session_ms") is not None:
+        backends = (f"; raw ONNX session {result['baseline_onnx_session_ms']:.1f} ms (pipeline "
+                    f"{result['pipeline_over_onnx_session_ratio']:.2f}× it)")
     click.echo(f"per frame (median): detector {m['detector_ms']:.1f} ms, 3D {m['box3d_ms']:.1f} ms, ranging "
                f"{m['ranging_ms']:.2f} ms, tracker {m['tracker_ms']:.2f} ms, total {m['total_ms']:.1f} ms "
                f"(target ≤ {result['targets']['total_ms']:.0f}){backends}; written {out}")

@@ -243,23 +243,47 @@ def eval_realism(out, seeds, lightings, sources, dataset_n, dataset_seed, static
                    "(class 0 = person).")
 @imgsz_option("Detector input side, px (multiple of 32).", default=416)
 @click.option("--threshold", type=Bounded(0, 1, lo_open=True), default=0.3, show_default=True,
-              help="Score from which a detection counts (found, or a false box).")
-def eval_real_photos(out, detector, photos, imgsz, threshold) -> None:
-    """Does a (twin-trained) detector carry over to real photographs? People found and false boxes."""
+              help="Score from which a detection counts (found, or a false box); the targets are judged at 0.5.")
+@click.option("--video", type=InputPath(suffixes=(".avi", ".mp4", ".mkv")), default=None,
+              help="Real pedestrian video whose held-out frames 600–794 are scored against SSDLite labels "
+                   "(default: the vendored assets/real/vtest.avi).")
+@click.option("--no-video", is_flag=True, help="Skip the held-out video frames.")
+def eval_real_photos(out, detector, photos, imgsz, threshold, video, no_video) -> None:
+    """Does a detector carry over to real imagery? People found and false boxes in photographs and held-out video."""
     from perception.detection.detector import load_detector
     from perception.errors import WeightsError
     from twin.scenarios.real_photos import run_real_photo_eval
-    from twin.sensors.perception import DEFAULT_DETECTOR
+    from twin.sensors.perception import DEFAULT_DETECTOR, make_detector
+    if no_video and video is not None:
+        refuse("--video and --no-video: give one")
+    assets = Path(__file__).resolve().parents[2] / "assets"
+    video = None if no_video else (video or assets / "real" / "vtest.avi")
     path = detector or DEFAULT_DETECTOR
     try:
-        det = load_detector(path, conf=min(0.05, threshold), imgsz=imgsz)
+        if Path(path).suffix.lower() == ".onnx":
+            from perception.detection.ssd_person import is_ssd_person_onnx
+            if is_ssd_person_onnx(path):
+                det = make_detector(path, conf=min(0.05, threshold))
+            else:
+                det = load_detector(path, conf=min(0.05, threshold), imgsz=imgsz)
+        else:
+            det = load_detector(path, conf=min(0.05, threshold), imgsz=imgsz)
     except (WeightsError, ValueError) as err:
         raise click.BadParameter(" ".join(str(err).split()), param_hint="'--detector'") from None
     try:
-        res = run_real_photo_eval(det, out, photos_dir=photos, threshold=threshold, detector_path=path)
+        res = run_real_photo_eval(det, out, photos_dir=photos, threshold=threshold, detector_path=path, video=video,
+                                  ssdlite_path=assets / "weights" / "ssdlite_mobilenet_v2_coco.onnx")
     except ValueError as err:
         raise click.BadParameter(" ".join(str(err).split()), param_hint="'--photos'") from None
     parts = [f"{k}: {t['found']}/{t['persons']} found, {t['false_boxes']} false" for k, t in res["by_size"].items()]
     t = res["total"]
     click.echo(f"{t['found']} of {t['persons']} people found, {t['false_boxes']} false boxes (score ≥ "
-               f"{threshold}) — " + "; ".join(parts) + f"; written {out}/")
+               f"{threshold}) — " + "; ".join(parts))
+    v = res.get("video")
+    if v is not None:
+        click.echo(f"held-out video frames: recall {v['recall']:.3f} ({v['found']} of {v['persons']}), "
+                   f"{v['false_boxes_per_frame']:.2f} false boxes per frame over {v['frames']} frames")
+    tg = res["targets"]
+    click.echo("targets at score 0.5: " + ", ".join(
+        f"{k} {tg[k]['value']:.3f} ({'met' if tg[k].get('met') else 'not met'})" for k in tg
+        if isinstance(tg[k], dict) and tg[k].get("value") is not None and "met" in tg[k]) + f"; written {out}/")

@@ -11,7 +11,11 @@ pixel sizes. Two sources:
   people, close up), matplotlib's ``grace_hopper.jpg`` (a portrait) — with person boxes drawn by hand
   for this check (:data:`BUNDLED_PHOTOS`; approximate to a few pixels);
 * any folder of the user's own street photographs in YOLO layout (``images/*.jpg|png`` and
-  ``labels/*.txt`` with ``0 xc yc w h`` normalised rows; other classes ignored).
+  ``labels/*.txt`` with ``0 xc yc w h`` normalised rows; other classes ignored);
+* the held-out frames 600–794 of the real pedestrian video (``assets/real/vtest.avi``), labelled by the vendored
+  COCO SSDLite in tiles as the training frames are (:mod:`perception.training.video_labels`): recall at
+  IoU ≥ 0.5 against those labels and false boxes per frame (a box on an ignore region, one the labeller
+  scored 0.3–0.5, is not false). None of these photographs or frames is used in training.
 """
 from __future__ import annotations
 
@@ -160,9 +164,12 @@ def evaluate(detect, photos: list[Photo], threshold: float = 0.3,
 
 
 def run_real_photo_eval(detector, out: Path, photos_dir: Path | None = None, threshold: float = 0.3,
-                        detector_path: Path | None = None) -> dict:
+                        detector_path: Path | None = None, video: Path | None = None,
+                        ssdlite_path: Path | None = None) -> dict:
     """Evaluate a :class:`perception.detection.detector.PersonDetector` on the bundled photographs (and those of
-    ``photos_dir``) and write ``results.json`` and ``detections.png`` into ``out`` (atomically)."""
+    ``photos_dir``) and on the held-out frames of ``video`` (labels by the SSDLite at ``ssdlite_path``), and write
+    ``results.json`` and ``detections.png`` into ``out`` (atomically). ``results.json["targets"]`` judges the
+    real-imagery targets at score :data:`TARGET_SCORE` whatever ``threshold`` is."""
     import hashlib
 
     from twin.artifacts import atomic_output_dir, write_json
@@ -181,6 +188,14 @@ def run_real_photo_eval(detector, out: Path, photos_dir: Path | None = None, thr
 
     res = evaluate(detect, photos, threshold)
     res["malformed_label_lines"] = bad
+    at_target = res if threshold == TARGET_SCORE else evaluate(detect, photos, TARGET_SCORE)
+    res["video"] = None
+    video_at_target = None
+    if video is not None:
+        res["video"] = evaluate_video(detect, Path(video), Path(ssdlite_path), threshold)
+        video_at_target = (res["video"] if threshold == TARGET_SCORE
+                           else evaluate_video(detect, Path(video), Path(ssdlite_path), TARGET_SCORE))
+    res["targets"] = targets(at_target, video_at_target)
     if detector_path is not None:
         res["detector"] = {"path": str(detector_path),
                            "sha256": hashlib.sha256(Path(detector_path).read_bytes()).hexdigest()}
@@ -203,3 +218,110 @@ def run_real_photo_eval(detector, out: Path, photos_dir: Path | None = None, thr
         if tiles:
             cv2.imwrite(str(tmp / "detections.png"), np.concatenate(tiles, axis=1))
     return res
+
+
+# ============================================================================================ held-out video
+VIDEO_IOU_MIN = 0.5
+"""A detection finds a video label when their IoU is at least this."""
+IGNORE_IOU = 0.3
+"""A detection overlapping an ignore region (a box the labeller scored 0.3–0.5) this much is not false."""
+
+
+def held_out_labels(video: Path, ssdlite_path: Path, frames=None) -> dict:
+    """SSDLite labels of the held-out frames of ``video``: ``{frame: {"persons": [...], "ignore": [...]}}``.
+
+    Drawn by :class:`perception.training.video_labels.VideoLabeller` (the labeller of the training frames) and
+    cached under :func:`perception.offline.cache_dir` by the video's and the SSDLite's sha256.
+    """
+    import json
+
+    from perception.model_info import file_sha256
+    from perception.offline import cache_dir
+    from perception.training import video_labels as vl
+    frames = vl.HELD_OUT_FRAMES if frames is None else frames
+    key = f"{file_sha256(video)[:16]}-{file_sha256(ssdlite_path)[:16]}-{frames.start}-{frames.stop}-" \
+          f"{vl.LABEL_SCORE}-{vl.IGNORE_SCORE}-{vl.TILE_PX}"
+    path = cache_dir() / "video_labels" / f"{key}.json"
+    if path.is_file():
+        try:
+            return {int(k): v for k, v in json.loads(path.read_text()).items()}
+        except (OSError, ValueError):
+            pass
+    out, labeller = {}, None
+    for i, rgb in vl.read_frames(video, frames):
+        if labeller is None:
+            labeller = vl.VideoLabeller(ssdlite_path, rgb.shape[:2])
+        persons, ignore = labeller.label(rgb)
+        out[i] = {"persons": [b.tolist() for b, _ in persons], "ignore": [b.tolist() for b, _ in ignore]}
+    if not out:
+        raise ValueError(f"{video}: no readable frame in {frames.start}–{frames.stop - 1}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(out))
+    tmp.replace(path)
+    return out
+
+
+def score_frame(detections, persons, ignore, threshold: float) -> dict:
+    """Greedy matching of one frame's detections (highest score first) to its labels: found, false boxes."""
+    dets = sorted(((np.asarray(b, float), float(s)) for b, s in detections if s >= threshold), key=lambda d: -d[1])
+    persons = np.asarray(persons, float).reshape(-1, 4)
+    ignore = np.asarray(ignore, float).reshape(-1, 4)
+    free = set(range(len(persons)))
+    false = 0
+    for box, _ in dets:
+        if free:
+            idx = sorted(free)
+            ious = box_iou(box[None], persons[idx])[0]
+            k = int(ious.argmax())
+            if ious[k] >= VIDEO_IOU_MIN:
+                free.discard(idx[k])
+                continue
+        if len(persons) and box_iou(box[None], persons)[0].max() >= VIDEO_IOU_MIN:
+            continue   # a second box on a person already found: a duplicate, not a false object
+        if len(ignore) and box_iou(box[None], ignore)[0].max() >= IGNORE_IOU:
+            continue
+        false += 1
+    return {"persons": len(persons), "found": len(persons) - len(free), "false_boxes": false}
+
+
+def evaluate_video(detect, video: Path, ssdlite_path: Path, threshold: float, frames=None) -> dict:
+    """Recall against the SSDLite labels (IoU ≥ 0.5) and false boxes per frame over the held-out frames."""
+    from perception.training import video_labels as vl
+    labels = held_out_labels(video, ssdlite_path, frames)
+    tot = {"frames": 0, "persons": 0, "found": 0, "false_boxes": 0}
+    for i, rgb in vl.read_frames(video, vl.HELD_OUT_FRAMES if frames is None else frames):
+        lab = labels.get(i)
+        if lab is None:
+            continue
+        r = score_frame(detect(rgb), lab["persons"], lab["ignore"], threshold)
+        tot["frames"] += 1
+        for k in ("persons", "found", "false_boxes"):
+            tot[k] += r[k]
+    tot["recall"] = tot["found"] / tot["persons"] if tot["persons"] else None
+    tot["false_boxes_per_frame"] = tot["false_boxes"] / tot["frames"] if tot["frames"] else None
+    tot["threshold"] = threshold
+    tot["iou_min"] = VIDEO_IOU_MIN
+    tot["video"] = str(video)
+    return tot
+
+
+TARGET_SCORE = 0.5
+"""Score at which the issue-21 targets are judged (whole photos and held-out video)."""
+
+
+def targets(photos: dict, video: dict | None) -> dict:
+    """The real-imagery targets: ≥ 80 % of whole-photo people and ≤ 1 false box per photo at score 0.5;
+    held-out video recall ≥ 0.8 at score 0.5, IoU ≥ 0.5."""
+    full = photos["by_size"].get("full", {})
+    n_photos = sum(1 for r in photos["photos"] if r["size"] == "full")
+    share = full.get("share_found")
+    fpp = full["false_boxes"] / n_photos if n_photos else None
+    out = {"score": TARGET_SCORE,
+           "whole_photos_found": {"value": share, "target": ">= 0.8", "met": share is not None and share >= 0.8},
+           "whole_photos_false_per_photo": {"value": fpp, "target": "<= 1", "met": fpp is not None and fpp <= 1.0}}
+    if video is not None:
+        rec = video["recall"]
+        out["video_recall"] = {"value": rec, "target": ">= 0.8", "met": rec is not None and rec >= 0.8}
+        out["video_false_per_frame"] = {"value": video["false_boxes_per_frame"], "target": "reported"}
+    return out

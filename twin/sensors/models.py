@@ -96,7 +96,8 @@ def _load_detector(choice: ModelChoice, frame_hw):
                                    "--detector to pick another class")
         from twin.sensors.perception import make_detector
         det = make_detector(frame_hw=tuple(frame_hw))
-        det.info = _shipped_detector_info(det)   # the letterboxed input of the camera frame (416×256), not 416²
+        if getattr(det, "family", None) != "ssd-person":   # a YOLO default: its letterboxed input (416×256)
+            det.info = _shipped_detector_info(det)
         return det
     if choice.detector == COCO_SSDLITE:
         if choice.detector_class is not None and choice.detector_class.strip().lower() not in ("person", "1"):

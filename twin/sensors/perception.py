@@ -16,8 +16,12 @@ from perception.tracking.tracker import TrackerConfig
 from twin.scene.compose import ASSETS_DIR
 
 WEIGHTS_DIR = ASSETS_DIR / "weights"
-DEFAULT_DETECTOR = WEIGHTS_DIR / "yolov5n_person.pt"
-"""Shipped YOLOv5n person detector (ultralytics checkpoint)."""
+DEFAULT_DETECTOR = WEIGHTS_DIR / "ssdlite_person.onnx"
+"""Shipped person detector: the COCO SSDLite fine-tuned on twin renders and real video
+(:mod:`perception.detection.ssd_person`; model card in ``assets/weights/README.md``)."""
+PREVIOUS_DETECTOR = WEIGHTS_DIR / "yolov5n_person.pt"
+"""The YOLOv5n person detector trained on twin renders only (the default before the SSDLite; still shipped,
+``--detector assets/weights/yolov5n_person.pt``)."""
 DEFAULT_BOX3D = WEIGHTS_DIR / "box3d_person.pt"
 """Shipped 3D-box network (dimensions + MultiBin orientation)."""
 DEFAULT_IMGSZ = 416
@@ -61,6 +65,10 @@ def make_detector(weights: Path | None = None, backend: str = "auto", imgsz: int
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r}: allowed {list(BACKENDS)}")
     path = Path(weights) if weights is not None else DEFAULT_DETECTOR
+    if path.suffix.lower() == ".onnx":
+        from perception.detection.ssd_person import SsdPersonDetector, is_ssd_person_onnx
+        if path.is_file() and is_ssd_person_onnx(path):
+            return SsdPersonDetector(path, conf=conf, iou=iou)
     if backend == "auto":
         backend = "onnx" if path.suffix.lower() == ".onnx" else "ultralytics"
     if backend == "onnx" and path.suffix == ".pt":
