@@ -52,6 +52,7 @@ def export_person_onnx(net, out_path, input_hw=INPUT_HW_PX, opset: int = 17) -> 
     with torch.no_grad():
         torch.onnx.export(net, torch.zeros(1, 3, *input_hw), str(tmp), input_names=["image"],
                           output_names=["logits", "boxes"], opset_version=opset, dynamo=False)
+    _fold_pads(tmp)
     m = onnx.load(str(tmp))
     for k, v in (("twin_family", FAMILY), ("input_hw_px", f"{input_hw[0]}x{input_hw[1]}"),
                  ("names", "{0: 'person'}")):
@@ -60,6 +61,52 @@ def export_person_onnx(net, out_path, input_hw=INPUT_HW_PX, opset: int = 17) -> 
     onnx.save(m, str(tmp))
     os.replace(tmp, out_path)
     return out_path
+
+
+def _fold_pads(path: Path) -> None:
+    """Constant-fold ``path`` (onnxruntime's basic level, standard ONNX ops only) and merge each zero ``Pad``
+    into the ``Conv`` it feeds (ONNX convolutions take asymmetric pads; torch's do not, hence the export's
+    ``Pad`` nodes). The same outputs, about a third faster on onnxruntime's CPU provider."""
+    import collections
+
+    import onnx
+    import onnxruntime as ort
+    from onnx import numpy_helper
+    opts = ort.SessionOptions()
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_BASIC
+    opts.optimized_model_filepath = str(path)
+    opts.log_severity_level = 3
+    ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+    m = onnx.load(str(path))
+    g = m.graph
+    init = {i.name: numpy_helper.to_array(i) for i in g.initializer}
+    users = collections.defaultdict(list)
+    for n in g.node:
+        for i in n.input:
+            users[i].append(n)
+    drop = []
+    for n in g.node:
+        if n.op_type != "Pad" or n.input[1] not in init:
+            continue
+        mode = [a.s for a in n.attribute if a.name == "mode"]
+        value = init.get(n.input[2]) if len(n.input) > 2 and n.input[2] else None
+        pads = [int(v) for v in init[n.input[1]]]
+        nxt = users[n.output[0]]
+        if ((mode and mode[0] != b"constant") or (value is not None and float(np.ravel(value)[0]) != 0.0)
+                or len(pads) != 8 or any(pads[i] for i in (0, 1, 4, 5)) or len(nxt) != 1 or nxt[0].op_type != "Conv"):
+            continue
+        conv = nxt[0]
+        old = [a for a in conv.attribute if a.name in ("pads", "auto_pad")]
+        base = next((list(a.ints) for a in old if a.name == "pads"), [0, 0, 0, 0])
+        for a in old:
+            conv.attribute.remove(a)
+        conv.attribute.append(onnx.helper.make_attribute(
+            "pads", [base[0] + pads[2], base[1] + pads[3], base[2] + pads[6], base[3] + pads[7]]))
+        conv.input[0] = n.input[0]
+        drop.append(n)
+    for n in drop:
+        g.node.remove(n)
+    onnx.save(m, str(path))
 
 
 def onnx_metadata(path) -> dict:
@@ -107,18 +154,8 @@ class SsdPersonDetector(PersonDetector):
                  max_det: int = 100) -> None:
         path = _weights_file(onnx_path, (".onnx",))
         threads = (os.cpu_count() or 1) if threads is None else _check_int("threads", threads, 1, 1024)
-        import onnxruntime as ort
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        opts.use_deterministic_compute = True
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        opts.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
-        except Exception as e:
-            raise WeightsError(f"{path}: cannot load as an ONNX model ({type(e).__name__}: {e})") from e
+        from perception.detection.ssdlite import deterministic_session
+        self.session = deterministic_session(path, threads)
         meta = dict(self.session.get_modelmeta().custom_metadata_map)
         if meta.get("twin_family") != FAMILY:
             raise WeightsError(f"{path}: not an SSDLite person detector (metadata twin_family="

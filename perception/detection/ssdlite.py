@@ -40,6 +40,29 @@ OUTPUT_NAMES = ("num_detections:0", "detection_scores:0", "detection_boxes:0", "
 """Names of the graph's input and outputs (TensorFlow Object Detection API)."""
 
 
+def deterministic_session(path, threads: int):
+    """An onnxruntime CPU session that gives the same outputs for the same input on a machine: ``threads``
+    intra-op threads, sequential execution, deterministic compute, no spinning pool threads between runs.
+
+    Raises
+    ------
+    WeightsError
+        The file cannot be loaded as an ONNX model.
+    """
+    import onnxruntime as ort
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    opts.use_deterministic_compute = True
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    opts.log_severity_level = 3
+    try:
+        return ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+    except Exception as e:  # InvalidProtobuf, Fail, InvalidGraph, ...
+        raise WeightsError(f"{path}: cannot load as an ONNX model ({type(e).__name__}: {e})") from e
+
+
 def boxes_to_pixels(boxes_yxyx: np.ndarray, width_px: int, height_px: int) -> np.ndarray:
     """Normalised ``[y_min, x_min, y_max, x_max]`` boxes → pixel ``[x_min, y_min, x_max, y_max]``.
 
@@ -165,18 +188,7 @@ class SsdliteDetector:
         self.name = f"ssdlite:{p.name}"
         self.window_px = INPUT_PX
         self.min_score = float(min_score)
-        import onnxruntime as ort
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = threads
-        opts.inter_op_num_threads = 1
-        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        opts.use_deterministic_compute = True
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        opts.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(str(p), sess_options=opts, providers=["CPUExecutionProvider"])
-        except Exception as e:  # InvalidProtobuf, Fail, InvalidGraph, ...
-            raise WeightsError(f"{p}: cannot load as an ONNX model ({type(e).__name__}: {e})") from e
+        self.session = deterministic_session(p, threads)
         inputs = {i.name: i for i in self.session.get_inputs()}
         outputs = {o.name for o in self.session.get_outputs()}
         missing = [n for n in OUTPUT_NAMES if n not in outputs]

@@ -69,3 +69,11 @@ def test_video_labeller_finds_the_walkers_of_a_training_frame():
     assert i == 100 and rgb.shape == (576, 768, 3)
     assert len(persons) >= 3 and all(s >= 0.5 for _, s in persons) and all(s < 0.5 for _, s in ignore)
     assert all(b[3] - b[1] >= 12 for b, _ in persons)
+
+
+def test_eval_negatives_refuses_a_bad_detector_before_rendering(tmp_path):
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not onnx")
+    res = CliRunner().invoke(main, ["eval-negatives", "--out", str(tmp_path / "o"), "--detector", str(bad)])
+    assert res.exit_code == 2 and "--detector" in res.output, res.output
+    assert not (tmp_path / "o").exists()

@@ -30,7 +30,7 @@ def test_choice_resolves_paths_and_round_trips(tmp_path):
 
 def test_shipped_models_carry_their_records():
     det, b3 = load_models()
-    assert isinstance(det.info, ModelInfo) and det.info.family == "ultralytics" and det.info.class_name == "person"
+    assert isinstance(det.info, ModelInfo) and det.info.family == "ssd-person" and det.info.class_name == "person"
     assert b3.info.family == "twin-box3d" and b3.info.role == "box3d"
     assert load_models()[0] is det          # loaded once per process
 

@@ -28,6 +28,16 @@ SSD_RECIPE = {"epochs": 3.0, "batch": 8, "lr": 3e-4, "seed": 0, "photo_repeat": 
 """How the shipped SSDLite person detector was trained (the defaults of ``twin train-ssd``)."""
 
 
+def _open_detector(path):
+    """The ``--detector`` file on onnxruntime with a low score floor (every box from 0.05 counts)."""
+    from perception.errors import WeightsError
+    from twin.sensors.perception import make_detector
+    try:
+        return make_detector(path, backend="onnx", conf=0.05)
+    except (WeightsError, ValueError) as err:
+        raise click.BadParameter(" ".join(str(err).split()), param_hint="'--detector'") from None
+
+
 def _threads() -> int:
     from perception.offline import usable_cpus
     return max(1, min(2, usable_cpus()))
@@ -71,15 +81,11 @@ def label_real(out, video) -> None:
               help="A --data frame is hard when its best false box scores at least this.")
 def mine_negatives(out, data, scenarios, detector, min_false_score) -> None:
     """Hard negatives: NCAP parked-car renders at 4–44 m (true boxes only) and the dataset frames a detector errs on."""
-    from perception.errors import WeightsError
     from twin.artifacts import atomic_output_dir
     from twin.scenarios.hard_negatives import mine_dataset, ncap_frames
-    from twin.sensors.perception import PREVIOUS_DETECTOR, make_detector
+    from twin.sensors.perception import PREVIOUS_DETECTOR
     path = detector or PREVIOUS_DETECTOR
-    try:
-        det = make_detector(path, backend="onnx", conf=0.05)
-    except (WeightsError, ValueError) as err:
-        raise click.BadParameter(" ".join(str(err).split()), param_hint="'--detector'") from None
+    det = _open_detector(path)
     with atomic_output_dir(out) as tmp:
         ncap = [ncap_frames(sc, tmp, det, progress=True) for sc in (scenarios or (DEFAULT_SCENARIO,))]
         mined = mine_dataset(data, det, min_false_score)
@@ -155,15 +161,11 @@ def eval_negatives(out, detector, scenario) -> None:
     The camera is put 5, 7, …, 45 m behind the nearest parked car and the child posed at 0.5, 2 and 3 s — places
     and times off the grid of ``twin mine-negatives`` (4, 6, …, 44 m; 0, 1.5, 2.5, 3.5 s). Target: below 0.25.
     """
-    from perception.errors import WeightsError
     from twin.artifacts import atomic_output_dir
     from twin.scenarios.hard_negatives import ncap_frames
-    from twin.sensors.perception import DEFAULT_DETECTOR, make_detector
+    from twin.sensors.perception import DEFAULT_DETECTOR
     path = detector or DEFAULT_DETECTOR
-    try:
-        det = make_detector(path, backend="onnx", conf=0.05)
-    except (WeightsError, ValueError) as err:
-        raise click.BadParameter(" ".join(str(err).split()), param_hint="'--detector'") from None
+    det = _open_detector(path)
     with atomic_output_dir(out) as tmp:
         r = ncap_frames(scenario, tmp, det, ranges_m=tuple(float(x) for x in range(5, 46, 2)),
                         times_s=(0.5, 2.0, 3.0))

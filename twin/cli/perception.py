@@ -150,6 +150,9 @@ def eval_perception(out, seeds, lightings, seconds_per_range, fps, noise, detect
     if legacy and (detector == "coco-ssdlite" or detector_class is not None):
         refuse("--backend and --imgsz apply to an ultralytics .pt or .onnx --detector without --detector-class "
                "(other families run at their own input size)")
+    if legacy and detector is None:
+        refuse("--backend and --imgsz apply to a YOLO --detector (.pt or .onnx); the shipped SSDLite person "
+               "detector runs on onnxruntime at its fixed 352×640 input")
     det, b3 = camera_models(opts)
     if legacy:
         info = getattr(det, "info", None)

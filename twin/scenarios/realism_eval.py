@@ -191,6 +191,13 @@ def load_realism_detector(path: Path | None = None, backend: str = "auto", imgsz
         return RealismDetector(det, "ssdlite-coco", det.path, det.sha256, det.window_px, "onnxruntime")
     p = Path(path)
     side = DEFAULT_IMGSZ if imgsz is None else int(imgsz)
+    from perception.detection.ssd_person import SsdPersonDetector, is_ssd_person_onnx
+    if p.suffix.lower() == ".onnx" and is_ssd_person_onnx(p):
+        if backend == "ultralytics" or imgsz is not None:
+            raise ValueError(f"{p}: the SSDLite person detector runs on onnxruntime at its fixed input; "
+                             "--backend ultralytics and --imgsz are for YOLO detectors")
+        det = SsdPersonDetector(p, conf=YOLO_CONF, threads=threads)
+        return RealismDetector(det, "ssd-person", p.resolve(), file_sha256(p), int(min(det.input_hw)), "onnxruntime")
     if p.suffix.lower() == ".onnx" and backend in ("auto", "onnx"):
         from perception.detection.detector import load_detector
         det = load_detector(p, backend="onnxruntime", imgsz=imgsz, conf=YOLO_CONF)

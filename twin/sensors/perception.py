@@ -25,7 +25,8 @@ PREVIOUS_DETECTOR = WEIGHTS_DIR / "yolov5n_person.pt"
 DEFAULT_BOX3D = WEIGHTS_DIR / "box3d_person.pt"
 """Shipped 3D-box network (dimensions + MultiBin orientation)."""
 DEFAULT_IMGSZ = 416
-"""Detector input size (long side), px: the size the shipped detector was trained at."""
+"""YOLO detectors' input size (long side), px: the size the previous release's YOLOv5n was trained at (the
+shipped SSDLite person detector has its own fixed 352 × 640 input)."""
 BACKENDS = ("auto", "ultralytics", "onnx")
 """Detector runtimes: ``auto`` picks ultralytics for ``.pt`` and onnxruntime for ``.onnx``."""
 
