@@ -125,6 +125,8 @@ def good_value(p: click.Parameter) -> str:
         return "new-out"
     if isinstance(t, OutputFile):
         return "new-out" + t.suffixes[0]
+    if isinstance(t, DatasetDir):
+        return "<dataset>"
     if isinstance(t, InputPath):
         return "<input" + (t.suffixes[0] if t.suffixes else ".bin") + ">"
     raise AssertionError(f"no good value for required {p.name} of type {t!r}")
@@ -168,6 +170,13 @@ def places(tmp_path, monkeypatch):
     (ds / "images" / "train" / "000000.png").write_bytes(b"png")
     (ds / "labels3d" / "train" / "000000.json").write_text("{}")
     (ds / "data.yaml").write_text("path: .\ntrain: images/train\nval: images/val\nnames:\n  0: person\n")
+    good = fx / "dataset"            # a finished dataset: one image in each split, 3D labels of the train split
+    for sub in ("images/train", "images/val", "labels/train", "labels/val", "labels3d/train"):
+        (good / sub).mkdir(parents=True)
+    for split in ("train", "val"):
+        (good / "images" / split / "000000.png").write_bytes(b"png")
+    (good / "labels3d" / "train" / "000000.json").write_text("{}")
+    (good / "data.yaml").write_text("path: .\ntrain: images/train\nval: images/val\nnames:\n  0: person\n")
     for suffix in (".log", ".asc", ".blf", ".pt", ".bin"):
         (fx / f"input{suffix}").write_bytes(b"")
     monkeypatch.chdir(work)
