@@ -84,6 +84,9 @@ class PerceptionPipeline:
         Pixels where the car's own body (hood, mirror) hides the scene. A box whose bottom edge meets it
         is treated as cut at the bottom: no ground-plane, height-prior or 3D-box range (its feet are
         hidden, so every cue would read too far).
+    hidden_margin_frac : float
+        "Meets" allows a gap of this share of the box's height (at least 2 px) between the box's bottom edge
+        and the mask: a detector's box of a body cut by the hood can end a few pixels above the hood's edge.
     """
 
     detector: object
@@ -92,8 +95,11 @@ class PerceptionPipeline:
     error_model: RangeErrorModel = field(default_factory=RangeErrorModel)
     tracker_config: TrackerConfig | None = field(default_factory=TrackerConfig)
     self_mask: np.ndarray | None = None
+    hidden_margin_frac: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (0.0 <= self.hidden_margin_frac <= 0.5):
+            raise ValueError(f"hidden_margin_frac={self.hidden_margin_frac!r}: allowed range [0, 0.5]")
         if self.self_mask is not None:
             self.self_mask = np.asarray(self.self_mask, dtype=bool)
             if self.self_mask.shape != (self.camera.height_px, self.camera.width_px):
@@ -111,9 +117,11 @@ class PerceptionPipeline:
         if self.self_mask is None:
             return False
         h, w = self.self_mask.shape
-        row = min(h - 1, int(xyxy[3]) + 2)
+        margin = max(2, int(round(self.hidden_margin_frac * (float(xyxy[3]) - float(xyxy[1])))))
+        r0 = min(h - 1, int(xyxy[3]) + 2)
+        r1 = min(h, int(xyxy[3]) + margin + 1)
         x1, x2 = max(0, int(xyxy[0])), min(w, int(np.ceil(xyxy[2])))
-        return bool(self.self_mask[row, x1:x2].any()) if x2 > x1 else False
+        return bool(self.self_mask[r0:max(r1, r0 + 1), x1:x2].any()) if x2 > x1 else False
 
     def observe(self, rgb: np.ndarray, boxes: list) -> tuple[list[Observation], float, float]:
         """Range the given detector boxes; returns observations and the 3D-box and ranging times (ms)."""

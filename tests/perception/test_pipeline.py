@@ -87,3 +87,16 @@ def test_boxes_whose_feet_the_car_hides_give_no_range():
     assert "hidden" in obs[0].fused.reason
     with pytest.raises(ValueError, match="self_mask"):
         PerceptionPipeline(det, cam, tracker_config=None, self_mask=np.zeros((10, 10), bool))
+
+
+def test_a_box_ending_just_above_the_hood_counts_as_cut_with_a_margin():
+    cam = _camera()
+    mask = np.zeros((360, 640), bool)
+    mask[300:, :] = True                                  # the hood from row 300 down
+    box = [300.0, 100.0, 340.0, 290.0]                    # 190 px tall, bottom 10 px above the hood
+    assert not PerceptionPipeline(detector=None, camera=cam, self_mask=mask).bottom_hidden(box)
+    p = PerceptionPipeline(detector=None, camera=cam, self_mask=mask, hidden_margin_frac=0.08)
+    assert p.bottom_hidden(box)                           # 0.08 × 190 px = 15 px reach
+    assert not p.bottom_hidden([300.0, 100.0, 340.0, 270.0])   # 30 px above: not cut
+    with pytest.raises(ValueError, match="hidden_margin_frac"):
+        PerceptionPipeline(detector=None, camera=cam, hidden_margin_frac=0.9)

@@ -84,7 +84,7 @@ def test_paper_run_with_the_camera_stops_near_5_m_and_is_deterministic(tmp_path)
     from perception.model_info import file_sha256
     from twin.sensors.perception import DEFAULT_BOX3D, DEFAULT_DETECTOR
     assert det == {"path": str(DEFAULT_DETECTOR.resolve()), "sha256": file_sha256(DEFAULT_DETECTOR),
-                   "family": "ultralytics", "input_hw_px": [256, 416], "class": "person", "class_index": 0}
+                   "family": "ssd-person", "input_hw_px": [352, 640], "class": "person", "class_index": 0}
     assert b3["family"] == "twin-box3d" and b3["sha256"] == file_sha256(DEFAULT_BOX3D)
     for key in ("wall_time_s", "real_time_factor"):
         a.pop(key), b.pop(key)

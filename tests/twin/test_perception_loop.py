@@ -58,16 +58,28 @@ def test_eval_perception_writes_results_with_every_named_key(tmp_path):
     np.testing.assert_allclose(t, 0.2 * np.arange(1, 16), atol=1e-5)
 
 
-def test_bench_perception_reports_stages_and_both_backends(tmp_path):
+def test_bench_perception_reports_stages_and_the_raw_session(tmp_path):
     out = tmp_path / "bench.json"
     res = _run(["bench", "perception", "--out", str(out), "--frames", "6"])
     assert res.exit_code == 0, res.output
     r = json.loads(out.read_text())
     for key in ("detector_ms", "box3d_ms", "ranging_ms", "tracker_ms", "total_ms"):
         assert r["median_ms"][key] > 0
+    assert r["models"]["detector"]["family"] == "ssd-person"
+    assert r["baseline_onnx_session_ms"] > 0 and r["pipeline_over_onnx_session_ratio"] > 0
+    assert r["baseline_ultralytics_predict_ms"] is None
+    assert r["targets"]["total_ms"] == 50.0
+
+
+def test_bench_perception_compares_both_backends_for_an_ultralytics_detector(tmp_path):
+    from twin.sensors.perception import PREVIOUS_DETECTOR
+    out = tmp_path / "bench.json"
+    res = _run(["bench", "perception", "--out", str(out), "--frames", "6", "--detector", str(PREVIOUS_DETECTOR)])
+    assert res.exit_code == 0, res.output
+    r = json.loads(out.read_text())
     assert r["baseline_ultralytics_predict_ms"] > 0 and r["onnx_detect_ms"] > 0
     assert r["backend_agreement"]["frames_with_different_box_count"] <= 1
-    assert r["targets"]["total_ms"] == 50.0
+    assert r["baseline_onnx_session_ms"] is None
 
 
 @pytest.mark.parametrize("args, needle", [

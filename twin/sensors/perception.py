@@ -27,6 +27,10 @@ DEFAULT_BOX3D = WEIGHTS_DIR / "box3d_person.pt"
 DEFAULT_IMGSZ = 416
 """YOLO detectors' input size (long side), px: the size the previous release's YOLOv5n was trained at (the
 shipped SSDLite person detector has its own fixed 352 × 640 input)."""
+HIDDEN_MARGIN_FRAC = 0.08
+"""A box whose bottom edge comes within this share of its height of the car's own body is cut by it
+(``PerceptionPipeline.hidden_margin_frac``): the SSDLite's box of a pedestrian whose legs the hood hides ends a few
+pixels above the hood's edge."""
 BACKENDS = ("auto", "ultralytics", "onnx")
 """Detector runtimes: ``auto`` picks ultralytics for ``.pt`` and onnxruntime for ``.onnx``."""
 
@@ -93,4 +97,5 @@ def make_pipeline(camera: PinholeCamera, detector=None, box3d=None, tracker: boo
     detector = detector if detector is not None else make_detector()
     box3d = box3d if box3d is not None else make_box3d()
     cfg = (tracker_config or TrackerConfig()) if tracker else None
-    return PerceptionPipeline(detector=detector, camera=camera, box3d=box3d, tracker_config=cfg, self_mask=self_mask)
+    return PerceptionPipeline(detector=detector, camera=camera, box3d=box3d, tracker_config=cfg, self_mask=self_mask,
+                              hidden_margin_frac=HIDDEN_MARGIN_FRAC if self_mask is not None else 0.0)

@@ -242,14 +242,24 @@ def test_results_csv_has_the_columns(tmp_path, user_controller):
 # ------------------------------------------------------------------------------------------------ camera (slow)
 @pytest.mark.slow
 def test_camera_cpnco_30_day_brakes_for_the_parked_car_and_is_flagged():
-    """docs/ncap.md: the shipped detector boxes the far parked car as a person and brakes for it before the
-    child is visible (CPNCO 30 km/h day, seed 0)."""
-    m = run_concrete(CPNCO, {"Ego_speed_kph": 30}, perception="camera", seed=0)
+    """docs/ncap.md: the previous twin-only YOLOv5n boxes the far parked car as a person and brakes for it before
+    the child is visible (CPNCO 30 km/h day, seed 0)."""
+    from twin.sensors.perception import PREVIOUS_DETECTOR
+    m = run_concrete(CPNCO, {"Ego_speed_kph": 30}, perception="camera", seed=0,
+                     models={"detector": str(PREVIOUS_DETECTOR)})
     assert not m["collision"]
     assert m["false_activation"] is True
     assert m["false_activation_cause"] in ("unmatched_detections", "before_visible")
     assert "unmatched_detections" in m["false_activation_causes"].split(";")
     assert m["false_activation_time_s"] < m["pedestrian_visible_from_s"]
+
+
+@pytest.mark.slow
+def test_camera_cpnco_30_day_with_the_shipped_detector_brakes_for_the_child():
+    """Issue 21: the shipped SSDLite gives the parked cars no person box; the car brakes after the child is visible."""
+    m = run_concrete(CPNCO, {"Ego_speed_kph": 30}, perception="camera", seed=0)
+    assert not m["collision"] and m["false_activation"] is False
+    assert m["brake_onset_time_s"] > m["pedestrian_visible_from_s"]
 
 
 def test_twin_brake_metrics_have_the_false_activation(user_controller, tmp_path):
