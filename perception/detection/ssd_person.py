@@ -176,20 +176,24 @@ class SsdPersonDetector(PersonDetector):
         self.anchors = ssd_anchors.anchors(hw)
         self.info = make_info(path, FAMILY, hw, self.class_name, self.person_index)
 
-    def raw(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """All anchors' (scores, boxes in ``rgb``'s pixels), before threshold and NMS."""
+    def _run(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         img, s = letterbox(rgb, self.input_hw)
         x = (img.astype(np.float32) / 127.5 - 1.0).transpose(2, 0, 1)[None]
         logits, enc = self.session.run(None, {"image": np.ascontiguousarray(x)})
-        scores = 1.0 / (1.0 + np.exp(-logits[0].astype(np.float64)))
-        return scores, ssd_anchors.decode(enc[0].astype(np.float64), self.anchors) / s
+        return logits[0].astype(np.float64), enc[0].astype(np.float64), s
+
+    def raw(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """All anchors' (scores, boxes in ``rgb``'s pixels), before threshold and NMS."""
+        logits, enc, s = self._run(rgb)
+        return 1.0 / (1.0 + np.exp(-logits)), ssd_anchors.decode(enc, self.anchors) / s
 
     def _detect(self, rgb: np.ndarray):
-        scores, boxes = self.raw(rgb)
-        k = scores > self.conf
-        if not k.any():
+        logits, enc, s = self._run(rgb)
+        scores = 1.0 / (1.0 + np.exp(-logits))
+        k = np.flatnonzero(scores > self.conf)       # decode only the anchors above the threshold
+        if not len(k):
             return []
-        boxes, scores = boxes[k], scores[k]
+        boxes, scores = ssd_anchors.decode(enc[k], self.anchors[k]) / s, scores[k]
         h, w = rgb.shape[:2]
         boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
         boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
