@@ -11,15 +11,11 @@ All proportions below are fractions of the body height (assumed, chosen to look 
 from __future__ import annotations
 
 import functools
-from typing import TYPE_CHECKING
-
 import cv2
 import numpy as np
 
+from twin.scene.appearance import Appearance
 from twin.scene.human_model import TEXTURE_PX, Body
-
-if TYPE_CHECKING:
-    from twin.scene.pedestrian import Appearance
 
 
 EYE_RGB = (0.28, 0.22, 0.19)
@@ -64,7 +60,7 @@ def _rgb(c) -> np.ndarray:
     return np.asarray(c, dtype=np.float64)[:3]
 
 
-def paint(body: Body, app: "Appearance") -> np.ndarray:
+def paint(body: Body, app: Appearance) -> np.ndarray:
     """The TEXTURE_PX × TEXTURE_PX × 3 uint8 texture of ``body`` dressed as ``app`` (deterministic)."""
     a = _texel_attributes(body)
     p, seg = a["pos"], a["seg"]
