@@ -25,6 +25,25 @@ def check_log_path(path: Path) -> Path:
     return path
 
 
+def looks_like_frame_log(path: Path) -> bool:
+    """Whether an existing file is a frame log a run may overwrite: empty, or its start is a candump line
+    (``(t) iface ID#DATA``), an ASC header (``date …`` / ``base hex``) or a BLF file's ``LOGG`` signature."""
+    import re
+    path = Path(path)
+    with open(path, "rb") as f:
+        head = f.read(2048)
+    if not head.strip():
+        return True
+    ext = path.suffix.lower()
+    if ext == ".blf":
+        return head[:4] == b"LOGG"
+    text = head.decode("latin-1", errors="replace")
+    if ext == ".asc":
+        return bool(re.search(r"^\s*(date |base hex)", text, re.MULTILINE))
+    first = next((ln for ln in text.splitlines() if ln.strip()), "")
+    return bool(re.match(r"^\(\d+(\.\d+)?\)\s+\S+\s+[0-9A-Fa-f]+#", first.strip()))
+
+
 class FrameLog:
     """Every frame sent and received, into a python-can log writer chosen by the file's extension.
 

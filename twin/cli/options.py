@@ -334,6 +334,20 @@ class OutputFile(click.ParamType):
         return check_file(Path(value), _option_name(param), self.suffixes, ctx)
 
 
+class LogOutputFile(OutputFile):
+    """A frame log to write (``--log``): :class:`OutputFile`, and an existing file must be a frame log already
+    (an unrelated file is refused rather than overwritten, as ``--out`` refuses an unrelated folder)."""
+
+    def convert(self, value, param, ctx):  # noqa: D102
+        path = super().convert(value, param, ctx)
+        from controllers.dbw.frame_log import looks_like_frame_log
+        if path.is_file() and not looks_like_frame_log(path):
+            raise click.UsageError(f"{_option_name(param)} {str(value)!r}: the file exists and is not a frame log "
+                                   "(candump, ASC or BLF); refusing to overwrite it — remove it or give another name",
+                                   ctx=ctx)
+        return path
+
+
 def check_file(path: Path, option: str, suffixes: Sequence[str], ctx: click.Context | None = None) -> Path:
     """:func:`twin.artifacts.check_output_file` with its :class:`~twin.artifacts.OutputError` (whose
     message names ``option``) as a usage error; also for files a command writes beside its ``--out``."""
@@ -547,7 +561,7 @@ def bus_options(interface: str = "socketcan", channel: str = "can0", log: bool =
                      help="Bus bit rate, bit/s (a standard CAN rate; the Dataspeed bus: 500000)."),
     ]
     if log:
-        opts.append(click.option("--log", "log_path", type=OutputFile(LOG_SUFFIXES), default=None,
+        opts.append(click.option("--log", "log_path", type=LogOutputFile(LOG_SUFFIXES), default=None,
                                  help="Frame log of every frame sent and received: .log (candump), .asc or .blf "
                                       "[default: OUT/frames.log]."))
     return _apply(opts)
