@@ -94,7 +94,7 @@ def _attrs(node) -> dict:
     return {a.name: onnx.helper.get_attribute_value(a) for a in node.attribute}
 
 
-def build_modules(onnx_path):
+def build_modules(onnx_path, graph: "GraphNodes | None" = None):
     """(torch ``nn.Module`` running the graph's convolutional part, the node program).
 
     The module's ``forward(x)`` takes the normalised NCHW image and returns a dict from each of
@@ -103,7 +103,7 @@ def build_modules(onnx_path):
     torch = _torch()
     nn = torch.nn
     F = torch.nn.functional
-    graph = GraphNodes(onnx_path)
+    graph = graph if graph is not None else GraphNodes(onnx_path)
 
     class _Net(nn.Module):
         def __init__(self) -> None:
@@ -172,9 +172,9 @@ def build_modules(onnx_path):
     return _Net()
 
 
-def anchors_per_cell(onnx_path) -> list[int]:
+def anchors_per_cell(onnx_path, graph: "GraphNodes | None" = None) -> list[int]:
     """Anchors per cell of each feature map, read off the head's box-encoding convolutions."""
-    graph = GraphNodes(onnx_path)
+    graph = graph if graph is not None else GraphNodes(onnx_path)
     per = {}
     for node in graph.nodes:
         for k in range(N_LAYERS):
@@ -190,8 +190,9 @@ def make_person_net(onnx_path=None):
 
     if onnx_path is None:
         onnx_path = Path(__file__).resolve().parents[2] / "assets" / "weights" / "ssdlite_mobilenet_v2_coco.onnx"
-    body = build_modules(onnx_path)
-    apc = anchors_per_cell(onnx_path)
+    graph = GraphNodes(onnx_path)          # parsed once for both
+    body = build_modules(onnx_path, graph)
+    apc = anchors_per_cell(onnx_path, graph)
 
     class SsdPersonNet(nn.Module):
         """The SSDLite with the head cut to the person channel.

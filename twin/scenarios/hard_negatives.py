@@ -174,6 +174,3 @@ def write_manifest(out: Path, name: str, content: dict) -> None:
     """``out/<name>.json``, pretty-printed."""
     Path(out).mkdir(parents=True, exist_ok=True)
     (Path(out) / f"{name}.json").write_text(json.dumps(content, indent=1, default=float) + "\n")
-
-
-
