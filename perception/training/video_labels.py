@@ -1,6 +1,6 @@
 """Person labels for real video frames, drawn by the vendored COCO SSDLite run in overlapping tiles.
 
-The real pedestrian video (``shared/realism/real/vtest.avi``, 768 × 576, people 30–150 px tall) has no
+The real pedestrian video (``assets/real/vtest.avi``, 768 × 576; labelled people 30–222 px tall, median 84) has no
 labels. The SSDLite (trained on COCO photographs only) labels it here: the whole frame plus two rows of
 square 320-px tiles (each a 300/320 zoom of its part), merged by :func:`perception.detection.sliced.merge_boxes`
 (tile-cut fragments dropped, the same person from two tiles joined).
