@@ -7,7 +7,8 @@ Import this module (or call :func:`configure_ultralytics`) before ``import ultra
   ``Arial.ttf`` there — matplotlib's bundled DejaVu Sans — because ultralytics' font check ignores
   ``YOLO_OFFLINE`` and would otherwise try the network;
 * turns off ultralytics' analytics sync and experiment-tracker callbacks;
-* lets torch use every core on the CPU (ultralytics would otherwise cap it at ``cpu_count − 1``).
+* lets torch use the process's thread budget (:mod:`perception.threads`; every usable core unless a sweep
+  split them) where ultralytics would cap it at ``cpu_count − 1``.
 
 :func:`preload_triton` imports triton (torch's compiler back end, which bundles its own LLVM) *now*.
 With this machine's torch build, triton loaded after Mesa's EGL driver (which loads another LLVM —
@@ -32,12 +33,7 @@ def cache_dir() -> Path:
     return Path(base) / "mkz-twin"
 
 
-def usable_cpus() -> int:
-    """The CPU cores this process may run on (``os.sched_getaffinity`` where the platform has it), at least 1."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
+from perception.threads import thread_budget, usable_cpus  # noqa: E402,F401  (usable_cpus: re-exported)
 
 
 def configure_ultralytics() -> Path:
@@ -58,7 +54,7 @@ def configure_ultralytics() -> Path:
         from ultralytics import settings
         # ultralytics resets torch to cpu_count − 1 threads on every device selection (1 on a 2-core machine);
         # the cores this process may run on (taskset / sched_setaffinity), not the machine's
-        torch_utils.NUM_THREADS = usable_cpus()
+        torch_utils.NUM_THREADS = thread_budget()
         wanted = {"sync": False, "tensorboard": False, "wandb": False, "mlflow": False, "clearml": False,
                   "comet": False, "dvc": False, "neptune": False, "raytune": False, "vscode_msg": False,
                   "openvino_msg": False, "weights_dir": str(cfg / "weights"), "runs_dir": str(cfg / "runs"),

@@ -30,6 +30,7 @@ import numpy as np
 
 from perception.errors import WeightsError
 from perception.model_info import ModelInfo, file_sha256
+from perception.threads import thread_budget
 from perception.detection.yolo_decode import (LAYOUT_YOLOV5, _check_image, decode, detect_layout, letterbox, nms,
                                     scale_boxes_back)
 
@@ -508,7 +509,7 @@ class OnnxDetector(PersonDetector):
         YOLOv5-repository export write it); without names, 0 for one class or for the 80 COCO classes.
         When given it wins over the names.
     threads : int, optional
-        onnxruntime intra-op threads (default: ``os.cpu_count()``).
+        onnxruntime intra-op threads (default: the process's budget, :func:`perception.threads.thread_budget`).
     max_det : int
         At most this many boxes per image.
     detector_class : str or int, optional
@@ -546,7 +547,7 @@ class OnnxDetector(PersonDetector):
             raise ValueError(f"person_index={person_index!r} and detector_class={detector_class!r}: give one")
         _parse_class_arg(detector_class)
         path = _weights_file(onnx_path, (".onnx",))
-        threads = (os.cpu_count() or 1) if threads is None else _check_int("threads", threads, 1, 1024)
+        threads = thread_budget() if threads is None else _check_int("threads", threads, 1, 1024)
         if imgsz is not None:
             imgsz = _check_imgsz(imgsz)
         super().__init__(f"onnxruntime:{path.name}", DEFAULT_IMGSZ if imgsz is None else imgsz, conf, iou, max_det)

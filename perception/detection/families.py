@@ -44,6 +44,7 @@ from perception.detection.detector import (DEFAULT_IMGSZ, PersonDetector, _check
 from perception.detection.pickle_scan import (is_data_global, is_torchscript, pickle_globals, ultralytics_task,
                                               yolov5_kind, yolov5_refusal)
 from perception.detection.yolo_decode import LAYOUT_YOLOV5, detect_layout
+from perception.threads import thread_budget
 
 FAMILIES = ("yolov5-repo", "ultralytics", "onnx-yolov5", "onnx-ultralytics", "ssd-person")
 """The weights families :func:`sniff_family` tells apart."""
@@ -101,8 +102,7 @@ def _ort_session(p: Path, threads: int | None = None):
     import onnxruntime as ort
     opts = ort.SessionOptions()
     opts.log_severity_level = 3
-    if threads is not None:
-        opts.intra_op_num_threads = threads
+    opts.intra_op_num_threads = thread_budget() if threads is None else threads
     try:
         return ort.InferenceSession(str(p), sess_options=opts, providers=["CPUExecutionProvider"])
     except Exception as e:  # InvalidProtobuf, Fail, InvalidGraph …

@@ -20,6 +20,7 @@ from perception.detection import ssd_anchors
 from perception.detection.detector import PersonDetector, _boxes, _check_int, _weights_file, make_info
 from perception.detection.yolo_decode import nms
 from perception.errors import WeightsError
+from perception.threads import thread_budget
 
 INPUT_HW_PX = (352, 640)
 """Network input (rows, cols), px: a 640 × 360 camera frame fills it at scale 0.978."""
@@ -136,7 +137,7 @@ class SsdPersonDetector(PersonDetector):
     conf, iou : float
         Score threshold and NMS IoU, in [0, 1].
     threads : int, optional
-        onnxruntime intra-op threads (default ``os.cpu_count()``).
+        onnxruntime intra-op threads (default: the process's budget, :func:`perception.threads.thread_budget`).
     max_det : int
         At most this many boxes per image.
 
@@ -153,7 +154,7 @@ class SsdPersonDetector(PersonDetector):
     def __init__(self, onnx_path, conf: float = 0.25, iou: float = 0.45, threads: int | None = None,
                  max_det: int = 100) -> None:
         path = _weights_file(onnx_path, (".onnx",))
-        threads = (os.cpu_count() or 1) if threads is None else _check_int("threads", threads, 1, 1024)
+        threads = thread_budget() if threads is None else _check_int("threads", threads, 1, 1024)
         from perception.detection.ssdlite import deterministic_session
         self.session = deterministic_session(path, threads)
         meta = dict(self.session.get_modelmeta().custom_metadata_map)

@@ -101,7 +101,8 @@ def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True) -> dict:
             from twin.scenarios.ncap.sweep import _ray_init
             import ray as ray_mod
             t0 = time.perf_counter()
-            _ray_init(2, None)
+            from perception.threads import split_cores
+            _ray_init(2, None, split_cores(2))
             ray_startup_s = time.perf_counter() - t0
             try:
                 leg("ray_2", workers=2, backend="ray")

@@ -105,8 +105,8 @@ def _load_detector(choice: ModelChoice, frame_hw):
                                    "--detector coco-ssdlite is used for its 'person' class (COCO id 1) only")
         from perception.detection.sliced import open_ssdlite_loop_detector
         try:
-            from perception.offline import usable_cpus
-            return open_ssdlite_loop_detector(frame_hw=tuple(frame_hw), threads=min(2, usable_cpus()))
+            from perception.threads import thread_budget
+            return open_ssdlite_loop_detector(frame_hw=tuple(frame_hw), threads=thread_budget())
         except WeightsError as err:
             raise ModelOptionError("--detector", choice.detector, str(err)) from None
     from perception.detection.families import open_detector

@@ -33,6 +33,11 @@ Design notes:
   dashboard and every server on the loopback address (Ray then treats this machine as a single-node
   cluster, ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``); each run is a ``ray.remote`` task. The result of a
   run depends only on its job (its seed), so both backends give the same table, row for row.
+- **Threads.** Each run gets a thread budget (:mod:`perception.threads`), by default the usable cores split
+  over the workers: the worker's initializer (pool), the task (Ray, whose ``num_cpus`` is the budget) or the
+  sweep itself (one worker) applies it before the run renders or loads a model, so two workers on two cores
+  run one detector thread and one rasterizer each instead of four or more each. The budget changes no
+  result (the table is identical for every worker count).
 - **Order.** Rows follow the jobs' order, whatever order the runs finish in. The table is refreshed as
   runs finish (at most every :data:`TABLE_REFRESH_S` seconds) and written once more at the end, each time
   atomically.
@@ -54,6 +59,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal, Mapping, Optional, Sequence
 
+from perception.threads import MAX_THREADS, apply_thread_budget, split_cores
 from twin.artifacts import (RUN_MARKER, OutputError, Terminated, atomic_output_dir, atomic_output_file, check_output_dir,
                             install_sigterm_handler, write_json)
 
@@ -278,10 +284,17 @@ def write_tables(out: Path, rows: Sequence[Mapping[str, Any]]) -> None:
 
 
 # ================================================================================================ backends
-def _pool_init() -> None:
+def _pool_init(threads: int) -> None:
     global _POOL_WORKER
     _POOL_WORKER = True
+    apply_thread_budget(threads)
     install_sigterm_handler()
+
+
+def _execute_with_budget(threads: int, run_fn, job: Job, runs_dir: Path) -> dict:
+    """:func:`execute` after giving this process ``threads`` threads (a Ray task's body; its ``num_cpus``)."""
+    apply_thread_budget(threads)
+    return execute(run_fn, job, runs_dir)
 
 
 def _mp_context():
@@ -301,13 +314,15 @@ def _stop_processes(processes) -> None:
             p.join(1.0)
 
 
-def _run_in_process(run_fn, jobs, todo, runs_dir, workers) -> Iterator[tuple[int, dict]]:
+def _run_in_process(run_fn, jobs, todo, runs_dir, workers, threads) -> Iterator[tuple[int, dict]]:
+    apply_thread_budget(threads)
     for i in todo:
         yield i, execute(run_fn, jobs[i], runs_dir)
 
 
-def _run_pool(run_fn, jobs, todo, runs_dir, workers) -> Iterator[tuple[int, dict]]:
-    ex = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=_mp_context(), initializer=_pool_init)
+def _run_pool(run_fn, jobs, todo, runs_dir, workers, threads) -> Iterator[tuple[int, dict]]:
+    ex = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=_mp_context(), initializer=_pool_init,
+                             initargs=(int(threads),))
     futures = {}
     try:
         futures = {ex.submit(execute, run_fn, jobs[i], runs_dir): i for i in todo}
@@ -338,8 +353,9 @@ def _loopback_ray() -> None:
         ray_constants.ENABLE_RAY_CLUSTER = False
 
 
-def _ray_init(workers: int, ray_address: Optional[str]) -> bool:
-    """Join the cluster at ``ray_address`` or start a local one; whether this call started it."""
+def _ray_init(workers: int, ray_address: Optional[str], threads: int = 1) -> bool:
+    """Join the cluster at ``ray_address`` or start a local one of ``workers × threads`` CPUs; whether this
+    call started it."""
     if ray_address is None:
         _loopback_ray()
     import ray
@@ -348,17 +364,17 @@ def _ray_init(workers: int, ray_address: Optional[str]) -> bool:
     if ray_address is not None:
         ray.init(address=ray_address, log_to_driver=False, configure_logging=False)
     else:
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        ray.init(num_cpus=workers * threads, include_dashboard=False, log_to_driver=False, configure_logging=False)
     return True
 
 
-def _run_ray(run_fn, jobs, todo, runs_dir, workers, ray_address=None) -> Iterator[tuple[int, dict]]:
+def _run_ray(run_fn, jobs, todo, runs_dir, workers, threads, ray_address=None) -> Iterator[tuple[int, dict]]:
     import ray
-    started = _ray_init(workers, ray_address)
+    started = _ray_init(workers, ray_address, threads)
     refs: dict = {}
     try:
-        task = ray.remote(num_cpus=1, max_retries=0)(execute)
-        refs = {task.remote(run_fn, jobs[i], runs_dir): i for i in todo}
+        task = ray.remote(num_cpus=threads, max_retries=0)(_execute_with_budget)
+        refs = {task.remote(threads, run_fn, jobs[i], runs_dir): i for i in todo}
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
@@ -521,7 +537,8 @@ def prepare_out(out: Path, option: str = "--out") -> Path:
 
 def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out: Path, workers: int = 1,
               backend: Literal["local", "ray"] = "local", ray_address: Optional[str] = None,
-              progress: bool = True, retry_errors: bool = True, meta: Optional[Mapping[str, Any]] = None) -> SweepResult:
+              progress: bool = True, retry_errors: bool = True, meta: Optional[Mapping[str, Any]] = None,
+              threads_per_run: Optional[int] = None) -> SweepResult:
     """Run every job (skipping those already finished in ``out``) and write the results table.
 
     Parameters
@@ -544,6 +561,10 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
         Run again the jobs whose earlier run ended in an error.
     meta : mapping, optional
         What else identifies the sweep (e.g. ``models``: the weights' records), written into ``sweep.json``.
+    threads_per_run : int, optional
+        The thread budget of each run (:mod:`perception.threads`: torch, onnxruntime, OpenMP, llvmpipe) and
+        the ``num_cpus`` of each Ray task. Default: this machine's usable cores split over ``workers``
+        (:func:`perception.threads.split_cores`; 2 cores and 2 workers: 1 each, 1 worker: 2).
 
     Returns
     -------
@@ -567,6 +588,9 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
         raise ValueError("ray_address applies to backend='ray' only")
     if not all(isinstance(j, Job) for j in jobs):
         raise TypeError("jobs must be Job instances")
+    threads = split_cores(int(workers)) if threads_per_run is None else threads_per_run
+    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= MAX_THREADS:
+        raise ValueError(f"threads_per_run={threads!r}: allowed integer range [1, {MAX_THREADS}]")
     ids = [j.job_id for j in jobs]
     if len(set(ids)) != len(ids):
         dup = next(i for i in ids if ids.count(i) > 1)
@@ -576,7 +600,7 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
     install_sigterm_handler()
     with atomic_output_file(out / "sweep.json") as tmp:
         write_json(tmp, {"run_fn": _fn_name(run_fn), "backend": backend, "workers": int(workers),
-                         "ray_address": ray_address, **_plain(dict(meta or {})), "jobs": [
+                         "threads_per_run": threads, "ray_address": ray_address, **_plain(dict(meta or {})), "jobs": [
                              {"job_id": j.job_id, "params": j.params, "kwargs": _plain(j.kwargs)} for j in jobs]})
     records: list = [None] * len(jobs)
     for i, job in enumerate(jobs):
@@ -592,11 +616,11 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
         write_tables(out, result.rows)
         return result
     if backend == "ray":
-        runner = _run_ray(run_fn, jobs, todo, runs_dir, int(workers), ray_address)
+        runner = _run_ray(run_fn, jobs, todo, runs_dir, int(workers), threads, ray_address)
     elif workers == 1:
-        runner = _run_in_process(run_fn, jobs, todo, runs_dir, 1)
+        runner = _run_in_process(run_fn, jobs, todo, runs_dir, 1, threads)
     else:
-        runner = _run_pool(run_fn, jobs, todo, runs_dir, int(workers))
+        runner = _run_pool(run_fn, jobs, todo, runs_dir, int(workers), threads)
     last_write = time.monotonic()
     bar = tqdm(total=len(jobs), initial=skipped, desc="sweep", unit="run", file=sys.stderr, disable=not progress,
                dynamic_ncols=True)

@@ -57,6 +57,12 @@ def toy_run(params: dict, out: Path, seed: int = 0, delay_s: float = 0.0, fail_o
             "stats": {"n": 5, "pid": 0}}
 
 
+def budget_run(params: dict, out: Path) -> dict:
+    """The thread budget a run sees: :func:`perception.threads.thread_budget` and the libraries' variables."""
+    from perception.threads import LIBRARY_ENV, thread_budget
+    return {"budget": thread_budget(), **{k: os.environ.get(k) for k in LIBRARY_ENV}, "pid": os.getpid()}
+
+
 def toy_jobs(n: int, **kwargs) -> list[Job]:
     """``n`` jobs of :func:`toy_run`, speeds 5, 6, …, with keyword arguments ``kwargs``."""
     return [Job({"i": i, "speed": 5.0 + 2.0 * i}, kwargs) for i in range(n)]

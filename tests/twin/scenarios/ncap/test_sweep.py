@@ -112,7 +112,7 @@ def test_resume_skips_finished_runs_and_reruns_errors(tmp_path):
 
 def test_sigterm_mid_sweep_leaves_complete_runs_and_a_table_and_the_rerun_completes_it(tmp_path):
     out = tmp_path / "s"
-    proc = _script(out, 8, 2, "local", 0.5)
+    proc = _script(out, 12, 2, "local", 1.0)          # 6 s of runs: SIGTERM comes well before the end
     runs = out / "runs"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and len([p for p in runs.glob("*") if not p.name.startswith(".")]) < 2:
@@ -123,13 +123,13 @@ def test_sigterm_mid_sweep_leaves_complete_runs_and_a_table_and_the_rerun_comple
     entries = list(runs.iterdir())
     assert all(not p.name.startswith(".") for p in entries), entries     # no temporary folder left
     done = {p.name for p in entries}
-    assert 2 <= len(done) < 8
+    assert 2 <= len(done) < 12
     assert all((p / "result.json").is_file() for p in entries)
     assert {r["job_id"] for r in _table(out)} == done                    # the table of the runs finished
     ran_before = _calls(tmp_path / "calls.log")
-    jobs = toy_jobs(8, delay_s=0.5, fail_on=None, calls=str(tmp_path / "calls.log"))   # the script's jobs
-    res = run_sweep(jobs, toy_run, out, workers=1, progress=False)
-    assert res.skipped == len(done) and res.ran == 8 - len(done)
+    jobs = toy_jobs(12, delay_s=1.0, fail_on=None, calls=str(tmp_path / "calls.log"))   # the script's jobs
+    res = run_sweep(jobs, toy_run, out, workers=2, progress=False)
+    assert res.skipped == len(done) and res.ran == 12 - len(done)
     finished_first = [int(j.params["i"]) for j in jobs if j.job_id in done]
     calls = _calls(tmp_path / "calls.log")
     assert all(calls.count(i) == 1 for i in finished_first), (ran_before, calls)
@@ -160,10 +160,28 @@ def test_local_and_ray_backends_give_the_same_table_run_for_run(tmp_path):
         assert {k: v for k, v in a.items() if k != "wall_s"} == {k: v for k, v in b.items() if k != "wall_s"}
 
 
+def test_each_worker_gets_its_share_of_the_cores_as_its_thread_budget(tmp_path):
+    """Two pool workers given one thread each: the budget and OpenMP/MKL/OpenBLAS/llvmpipe see it; one worker
+    in this process gets the default (every usable core split over one worker)."""
+    from perception.threads import split_cores, usable_cpus
+    from tests.twin.scenarios.ncap.sweep_toy import budget_run
+    jobs = [Job({"i": i}) for i in range(4)]
+    res = run_sweep(jobs, budget_run, tmp_path / "two", workers=2, threads_per_run=1, progress=False)
+    metrics = [r["metrics"] for r in res.records]
+    assert all(m["budget"] == 1 and m["OMP_NUM_THREADS"] == "1" and m["MKL_NUM_THREADS"] == "1"
+               and m["OPENBLAS_NUM_THREADS"] == "1" and m["LP_NUM_THREADS"] == "0" for m in metrics), metrics
+    assert all(m["pid"] != os.getpid() for m in metrics)
+    assert json.loads((tmp_path / "two" / "sweep.json").read_text())["threads_per_run"] == 1
+    one = run_sweep(jobs[:1], budget_run, tmp_path / "one", workers=1, progress=False)
+    assert one.records[0]["metrics"]["budget"] == split_cores(1) == usable_cpus()
+    assert split_cores(2, cores=2) == 1 and split_cores(2, cores=5) == 2 and split_cores(3, cores=2) == 1
+
+
 # ------------------------------------------------------------------------------------------------ refusals
 def test_bad_arguments_are_refused_before_any_work(tmp_path):
     jobs = toy_jobs(2)
-    for kwargs in ({"backend": "dask"}, {"workers": 0}, {"workers": 1.5}, {"ray_address": "auto"}):
+    for kwargs in ({"backend": "dask"}, {"workers": 0}, {"workers": 1.5}, {"ray_address": "auto"},
+                   {"threads_per_run": 0}, {"threads_per_run": 2.5}):
         with pytest.raises(ValueError):
             run_sweep(jobs, toy_run, tmp_path / "s", progress=False, **kwargs)
     with pytest.raises(ValueError, match="the same parameters"):
