@@ -1,4 +1,8 @@
-"""``twin bench sweep``: a physics-only parameter sweep on 1 and 2 workers and on Ray, in the same run.
+"""``twin bench sweep``: a parameter sweep on 1 and 2 workers and on Ray, in the same run.
+
+``perception="noisy"`` (the default) is the physics-only sweep below; ``perception="camera"`` times camera
+runs (:func:`camera_jobs`: one Euro NCAP CPNA case through the roof camera and the shipped detector, one
+seed per job, so the jobs cost the same and two workers can split them evenly).
 
 Each job is a braking run of the paper scenario at one test speed, repeated ``repeats`` times with noisy
 perception (seeds 0 … repeats − 1) on one twin, so that a job costs about a second and the pool's start-up
@@ -12,8 +16,11 @@ each into a fresh folder:
 - ``ray_2_cold``: the same with the cluster's start-up and shutdown inside the timed sweep.
 
 Reported: wall time and runs per minute of each, ``speedup_2_workers`` = local_1 / local_2 wall time
-(target ≥ 1.8 on two free cores), ``ray_overhead_ratio`` = ray_2 / local_2 wall time, and whether the four
-tables are identical row for row.
+(target ≥ 1.8 for physics and ≥ 1.7 for camera runs on two free cores), ``ray_overhead_ratio`` = ray_2 /
+local_2 wall time, and whether the tables are identical row for row, leaving out the wall-clock columns
+(:data:`WALL_CLOCK_SUFFIXES`). Each worker runs with its thread budget (:mod:`perception.threads`): the
+one-worker legs with every core (a camera run then pipelines: it detects frame k while it renders frame
+k+1), the two-worker legs with one thread each. ``leg_threads`` records the budgets.
 """
 from __future__ import annotations
 
@@ -24,6 +31,18 @@ import time
 from pathlib import Path
 
 SWEEP_TARGETS = {"speedup_2_workers": 1.8}
+"""Targets of the physics-only sweep."""
+CAMERA_SWEEP_TARGETS = {"speedup_2_workers": 1.7}
+"""Targets of the camera sweep."""
+CAMERA_SCENARIO = "assets/ncap/OpenSCENARIO/NCAP/CA-FC_2026/CPNA.xosc"
+"""The camera jobs' scenario (repository-relative)."""
+CAMERA_PARAMS = {"Scenario_ID": "CPNA", "Ego_speed_kph": "20", "ImpactLocation": "50", "VRU_finalSpeed_kph": "5",
+                 "VRU_trajectoryOrientation": "1",
+                 "RoadNetwork": "../../../OpenDRIVE/NCAP/StraightRoad_NCAP_noRoadmarks.xodr",
+                 "LightingConditions": "Sunny"}
+"""The camera jobs' concrete case: CPNA at 20 km/h, 50 % impact location, by day (a StandardRange cell)."""
+WALL_CLOCK_SUFFIXES = ("wall_s", "wall_time_s", "_ms")
+"""Table columns ending so are wall-clock timings, left out when tables are compared."""
 
 
 def brake_job(params: dict, out: Path, repeats: int = 1) -> dict:
@@ -59,29 +78,49 @@ def brake_job(params: dict, out: Path, repeats: int = 1) -> dict:
 
 def _table(out: Path) -> list[dict]:
     import pyarrow.parquet as pq
-    return pq.read_table(out / "results.parquet").to_pylist()
+    return [{k: v for k, v in row.items() if not k.endswith(WALL_CLOCK_SUFFIXES)}
+            for row in pq.read_table(out / "results.parquet").to_pylist()]
 
 
-def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True) -> dict:
+def camera_jobs(runs: int) -> list:
+    """``runs`` jobs of :data:`CAMERA_PARAMS` with ``perception="camera"``, seeds 0 … runs − 1 (for ``ncap_run``)."""
+    from twin.scenarios.ncap.sweep import Job
+    scenario = str(Path(__file__).resolve().parents[2] / CAMERA_SCENARIO)
+    return [Job(CAMERA_PARAMS, {"scenario_file": scenario, "perception": "camera", "seed": s}, label=f"seed={s}")
+            for s in range(int(runs))]
+
+
+def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True, perception: str = "noisy") -> dict:
     """Time the same sweep of ``runs`` jobs with 1 and 2 local workers and on Ray (see the module notes).
 
     Parameters
     ----------
     runs : int
-        Jobs (test speeds evenly from 5 to 12 m/s).
+        Jobs (physics: test speeds evenly from 5 to 12 m/s; camera: seeds 0 … runs − 1).
     repeats : int
-        Braking runs per job.
+        Braking runs per job (physics only).
     ray : bool
         Also time the Ray backend.
+    perception : {"noisy", "camera"}
+        The physics-only sweep, or camera runs (:func:`camera_jobs`).
 
     Returns
     -------
     dict
         The bench report (JSON data).
     """
-    from twin.scenarios.ncap.sweep import Job, run_sweep
-    speeds = [5.0 + 7.0 * i / max(1, runs - 1) for i in range(runs)]
-    jobs = [Job({"speed_mps": round(v, 4)}, {"repeats": int(repeats)}) for v in speeds]
+    from perception.threads import split_cores
+    from twin.scenarios.ncap.sweep import Job, ncap_run, run_sweep
+    if perception not in ("noisy", "camera"):
+        raise ValueError(f"perception={perception!r}: allowed 'noisy' or 'camera'")
+    camera = perception == "camera"
+    if camera:
+        jobs, run_fn = camera_jobs(runs), ncap_run
+    else:
+        speeds = [5.0 + 7.0 * i / max(1, runs - 1) for i in range(runs)]
+        jobs = [Job({"speed_mps": round(v, 4)}, {"repeats": int(repeats)}) for v in speeds]
+        run_fn = brake_job
+    targets = CAMERA_SWEEP_TARGETS if camera else SWEEP_TARGETS
     legs: dict[str, dict] = {}
     tables: dict[str, list] = {}
     ray_startup_s = None
@@ -89,10 +128,11 @@ def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True) -> dict:
         def leg(name: str, **kw) -> None:
             out = Path(tmp) / name
             t0 = time.perf_counter()
-            res = run_sweep(jobs, brake_job, out, progress=False, **kw)
+            res = run_sweep(jobs, run_fn, out, progress=False, **kw)
             wall = time.perf_counter() - t0
             legs[name] = {"wall_s": wall, "runs_per_min": 60.0 * len(jobs) / wall, "ok": res.n_ok,
-                          "errors": res.n_error, **{k: v for k, v in kw.items()}}
+                          "errors": res.n_error, "threads_per_run": split_cores(kw["workers"]),
+                          "load_avg_1min": os.getloadavg()[0], **{k: v for k, v in kw.items()}}
             tables[name] = _table(out)
 
         leg("local_1", workers=1, backend="local")
@@ -101,27 +141,31 @@ def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True) -> dict:
             from twin.scenarios.ncap.sweep import _ray_init
             import ray as ray_mod
             t0 = time.perf_counter()
-            from perception.threads import split_cores
             _ray_init(2, None, split_cores(2))
             ray_startup_s = time.perf_counter() - t0
             try:
                 leg("ray_2", workers=2, backend="ray")
             finally:
                 ray_mod.shutdown()
-            leg("ray_2_cold", workers=2, backend="ray")
+            if not camera:          # a camera run dwarfs the cluster's start-up: no cold leg
+                leg("ray_2_cold", workers=2, backend="ray")
     names = list(tables)
     identical = all(tables[n] == tables[names[0]] for n in names)
     speedup = legs["local_1"]["wall_s"] / legs["local_2"]["wall_s"]
     result = {
-        "runs": runs, "repeats": repeats, "speeds_mps": [j.params["speed_mps"] for j in jobs],
-        "sim_time_s": sum(r["sim_time_s"] for r in tables["local_1"]),
+        "perception": perception, "runs": runs,
+        **({"scenario": CAMERA_SCENARIO, "params": CAMERA_PARAMS, "seeds": list(range(runs))} if camera else
+           {"repeats": repeats, "speeds_mps": [j.params["speed_mps"] for j in jobs],
+            "sim_time_s": sum(r["sim_time_s"] for r in tables["local_1"])}),
         "legs": legs,
         "speedup_2_workers": speedup,
         "runs_per_min_1_worker": legs["local_1"]["runs_per_min"],
         "runs_per_min_2_workers": legs["local_2"]["runs_per_min"],
         "identical_tables": identical,
-        "targets": SWEEP_TARGETS,
-        "meets_targets": bool(speedup >= SWEEP_TARGETS["speedup_2_workers"]),
+        "errors": sum(leg["errors"] for leg in legs.values()),
+        "targets": targets,
+        "meets_targets": bool(speedup >= targets["speedup_2_workers"] and identical
+                              and not any(leg["errors"] for leg in legs.values())),
         "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0], "python": platform.python_version(),
                     "processor": platform.processor() or platform.machine()},
     }
@@ -130,6 +174,6 @@ def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True) -> dict:
             "ray_startup_s": ray_startup_s,
             "ray_overhead_ratio": legs["ray_2"]["wall_s"] / legs["local_2"]["wall_s"],
             "ray_overhead_s": legs["ray_2"]["wall_s"] - legs["local_2"]["wall_s"],
-            "ray_cold_overhead_ratio": legs["ray_2_cold"]["wall_s"] / legs["local_2"]["wall_s"],
+            **({} if camera else {"ray_cold_overhead_ratio": legs["ray_2_cold"]["wall_s"] / legs["local_2"]["wall_s"]}),
         })
     return result

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from twin.cli.options import (Bounded, bus_options, camera_models, imgsz_option, model_choice, model_options,
+from twin.cli.options import (Bounded, OneOf, bus_options, camera_models, imgsz_option, model_choice, model_options,
                               out_file_option)
 
 CAN_TARGET_MS = 20.0
@@ -121,10 +121,15 @@ def loop(out: Path, rates: tuple, **model_opts) -> None:
     except _weights_error() as err:
         raise click.ClickException(str(err)) from None
     _write(out, result)
-    parts = [f"{k} Hz: real-time factor {v['real_time_factor']:.2f}" for k, v in result["runs"].items()]
-    click.echo("; ".join(parts) + f" (target ≥ {result['targets']['real_time_factor_10hz_cpu']} at 10 Hz on "
-               f"CPU); truth-ranging baseline {result['baseline_truth_ranging']['real_time_factor']:.1f}; "
-               f"written {out}")
+    tg = result["targets"]
+    for k, v in result["runs"].items():
+        p = result["pipelined"][k]
+        click.echo(f"{k} Hz: real-time factor sequential {v['real_time_factor']:.2f}, pipelined "
+                   f"{p['real_time_factor']:.2f} ({result['pipelined_over_sequential'][k]:.2f}×); identical outputs "
+                   f"{result['identical_outputs'][k]}")
+    click.echo(f"targets: sequential ≥ {tg['real_time_factor_10hz_cpu']} at 10 Hz, pipelined ≥ "
+               f"{tg['pipelined_real_time_factor_15hz_cpu']} at 15 Hz (CPU): met {result['meets_targets']}; "
+               f"truth-ranging baseline {result['baseline_truth_ranging']['real_time_factor']:.1f}; written {out}")
 
 
 @bench.command("can")
@@ -157,19 +162,39 @@ def _latency_text(result: dict) -> str:
 
 @bench.command("sweep")
 @out_file_option()
+@click.option("--perception", type=OneOf(("noisy", "camera"), "a sweep kind"), default="noisy", show_default=True,
+              help="noisy: the physics-only sweep; camera: camera runs (CPNA 20 km/h by day, one seed a job) and "
+                   "then the physics-only sweep, each with 1 and 2 workers and on Ray, all judged in one report.")
 @click.option("--runs", type=Bounded(2, 256, integer=True), default=8, show_default=True,
-              help="Jobs of the sweep (test speeds from 5 to 12 m/s).")
+              help="Jobs of the physics-only sweep (test speeds from 5 to 12 m/s).")
 @click.option("--repeats", type=Bounded(1, 1000, integer=True), default=40, show_default=True,
               help="Braking runs per job (noisy perception, one seed each).")
+@click.option("--camera-runs", type=Bounded(2, 64, integer=True), default=4, show_default=True,
+              help="With --perception camera: jobs of the camera sweep (seeds 0 … N − 1).")
 @click.option("--no-ray", is_flag=True, help="Skip the Ray legs.")
-def sweep(out: Path, runs: int, repeats: int, no_ray: bool) -> None:
-    """A physics-only sweep with 1 and 2 local workers and on Ray: speed-up, runs per minute, Ray's overhead."""
+def sweep(out: Path, perception: str, runs: int, repeats: int, camera_runs: int, no_ray: bool) -> None:
+    """A sweep with 1 and 2 local workers and on Ray: speed-up, runs per minute, Ray's overhead."""
     from twin.bench.sweep import bench_sweep
-    result = bench_sweep(runs=runs, repeats=repeats, ray=not no_ray)
+    result = {}
+    if perception == "camera":
+        result["camera"] = bench_sweep(runs=camera_runs, ray=not no_ray, perception="camera")
+        _sweep_lines("camera", result["camera"], no_ray)
+    result["physics"] = bench_sweep(runs=runs, repeats=repeats, ray=not no_ray)
+    _sweep_lines("physics", result["physics"], no_ray)
+    if perception != "camera":
+        result = result["physics"]          # the report of a physics-only bench, as before
+    else:
+        result["meets_targets"] = bool(result["camera"]["meets_targets"] and result["physics"]["meets_targets"])
     _write(out, result)
-    ray_text = "" if no_ray else (f", Ray {result['ray_overhead_ratio']:.2f}× the local pool's time "
-                                  f"(+{result['ray_startup_s']:.1f} s cluster start)")
-    click.echo(f"speed-up {result['speedup_2_workers']:.2f} with 2 workers (target ≥ "
-               f"{result['targets']['speedup_2_workers']}), {result['runs_per_min_1_worker']:.1f} → "
-               f"{result['runs_per_min_2_workers']:.1f} runs/min{ray_text}; identical tables: "
-               f"{result['identical_tables']}; written {out}")
+    click.echo(f"targets met: {result['meets_targets']}; written {out}")
+
+
+def _sweep_lines(kind: str, r: dict, no_ray: bool) -> None:
+    """One line per leg of a sweep bench, then its summary."""
+    for name, leg in r["legs"].items():
+        click.echo(f"{kind} {name}: {leg['wall_s']:.1f} s, {leg['runs_per_min']:.2f} runs/min, {leg['ok']} ok, "
+                   f"{leg['errors']} errors, {leg['threads_per_run']} thread(s) a run, load {leg['load_avg_1min']:.2f}")
+    ray_text = "" if no_ray else (f", Ray {r['ray_overhead_ratio']:.2f}× the local pool's time "
+                                  f"(+{r['ray_startup_s']:.1f} s cluster start)")
+    click.echo(f"{kind}: speed-up {r['speedup_2_workers']:.2f} with 2 workers (target ≥ "
+               f"{r['targets']['speedup_2_workers']}){ray_text}; identical tables: {r['identical_tables']}")

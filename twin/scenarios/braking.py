@@ -241,18 +241,20 @@ def brake_test_controller(twin: Twin, cfg: BrakeScenario) -> BrakeTestController
 
 
 def range_source(cfg: BrakeScenario, twin: Twin, pedestrian: PlacedPedestrian, models=None, video_path=None,
-                 ground_truth: bool = True):
+                 ground_truth: bool = True, pipelined: Optional[bool] = None):
     """The scenario's range source: ``(sensor, camera)``.
 
     ``sensor.poll(time_s, true_gap_m)`` returns the latest :class:`~controllers.longitudinal.RangeMeasurement`
     (or None); ``camera`` is the :class:`~twin.scenarios.camera_loop.CameraLoop` that owns the camera sensor
-    (``perception="camera"``; None otherwise).
+    (``perception="camera"``; None otherwise). ``pipelined``: the camera loop's mode (None: its default,
+    :class:`~twin.scenarios.camera_loop.CameraLoop`).
     """
     if cfg.perception == "camera":
         camera = CameraLoop(twin, pedestrian.x_m, cfg.seed,
                             CameraRangeParams(rate_hz=cfg.camera_hz, latency=cfg.latency,
                                               fixed_latency_s=cfg.fixed_latency_s),
-                            tracker=cfg.tracker, models=models, video_path=video_path, ground_truth=ground_truth)
+                            tracker=cfg.tracker, models=models, video_path=video_path, ground_truth=ground_truth,
+                            pipelined=pipelined)
         return camera.sensor, camera
     if cfg.perception == "noisy":
         return NoisyRange(NoisyRangeParams(), seed=cfg.seed), None
@@ -478,14 +480,16 @@ def brake_rates(cfg: BrakeScenario) -> Rates:
 
 def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, video_path=None,
               ground_truth: bool = True, on_command: Optional[Callable[[float, DbwCommand], None]] = None,
-              recorder=None) -> BrakeRun:
+              recorder=None, pipelined: Optional[bool] = None) -> BrakeRun:
     """Run one braking test; ``twin`` may be reused across runs with the same :func:`scene_for`.
 
     With ``perception="camera"``: ``models`` = (detector, box3d) already loaded (default: the shipped
     ones), ``video_path`` for an annotated MP4, ``ground_truth`` to score detections each frame.
     ``on_command(time_s, command)`` is called with every command the twin applies, at the control rate
     (the HIL mirror puts them on the bus); an exception it raises ends the run. ``recorder`` (a
-    :class:`~twin.record.recorder.Recorder`, or None) logs the run's channels; it only reads.
+    :class:`~twin.record.recorder.Recorder`, or None) logs the run's channels; it only reads. ``pipelined``
+    (camera runs): detect frame k while frame k+1 is rendered (None: when the process has two threads or more;
+    the run is the same either way, :mod:`twin.scenarios.camera_loop`).
     """
     twin = twin or Twin(scene_for(cfg))
     wall0 = time.perf_counter()
@@ -495,7 +499,7 @@ def run_brake(cfg: BrakeScenario, twin: Optional[Twin] = None, models=None, vide
     twin.reset(speed_mps=cfg.speed_mps)
     pedestrian = place_pedestrian(twin, cfg)
     controller = brake_test_controller(twin, cfg)
-    sensor, camera = range_source(cfg, twin, pedestrian, models, video_path, ground_truth)
+    sensor, camera = range_source(cfg, twin, pedestrian, models, video_path, ground_truth, pipelined)
     lane_keeper = lane_keeper_for(cfg, twin, camera)
     if recorder is not None:
         extra = None

@@ -8,6 +8,13 @@ the lane detector gets the very frame the pedestrian pipeline got: one render pe
 the lane's curvature (:attr:`CameraLoop.lane_curvature_1pm`) shapes the AEB predictor's course. Sensor noise (Gaussian, ``NOISE_DN``) is drawn from the
 run's seed, and so are the pedestrian's looks (:func:`camera_pedestrian`), so a seed fixes the run.
 
+Pipelined (the default where the process has two threads or more, :mod:`perception.threads`, and the latency
+is fixed): the detector works on frame k on a background thread while the run steps the physics and
+renders frame k+1 (:class:`~twin.sensors.camera_range.CameraRange`'s module notes). What a frame's row
+needs of the world — the true gap, the segmentation's ground truth, the brake request for the video — is
+taken when the frame is rendered; the rest when its step is done. A run is the same byte for byte
+pipelined or not. A run that logs (``recorder``) is sequential, so that its log's messages keep their order.
+
 This module knows nothing of the braking scenario: :mod:`twin.scenarios.braking` imports it (one way).
 """
 from __future__ import annotations
@@ -67,10 +74,14 @@ class CameraLoop:
     predictor_for : callable, optional
         ``predictor_for(mount_x_m, mount_y_m) -> PathConflictPredictor`` for the camera mount (car frame, m):
         the AEB predictor of the range source (default: the one of ``params``' corridor).
+    pipelined : bool, optional
+        Run the perception step of frame k while frame k+1 is rendered (see the module notes). Default:
+        when the process's thread budget (:func:`perception.threads.thread_budget`) is 2 or more.
     """
 
     def __init__(self, twin, ped_x_m: float, seed: int, params: CameraRangeParams, tracker: bool = True,
-                 models=None, video_path: Path | None = None, ground_truth: bool = True, predictor_for=None) -> None:
+                 models=None, video_path: Path | None = None, ground_truth: bool = True, predictor_for=None,
+                 pipelined: bool | None = None) -> None:
         self.twin, self.ped_x_m, self.ground_truth = twin, float(ped_x_m), ground_truth
         rig = twin.config.scene.camera
         self.cam = Camera(twin.model, twin.data, rig.width_px, rig.height_px, twin.pedestrians.geom_owner)
@@ -95,18 +106,38 @@ class CameraLoop:
         self.rows: list[dict] = []
         self.render_ms: list[float] = []
         self._writer = None
-        self.recorder = None
-        """A :class:`~twin.record.recorder.Recorder` that gets every frame (set by the run; None: none)."""
+        self._recorder = None
         self.frame_listeners: list = []
         """Callables ``fn(record, labels)`` called after each frame (``labels``: the frame's ground-truth
         pedestrian labels, None without ground truth), e.g. the false-activation attribution."""
         if video_path is not None:
             self._writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), params.rate_hz,
                                            (rig.width_px, rig.height_px))
+        if pipelined is None:
+            from perception.threads import thread_budget
+            pipelined = thread_budget() >= 2
         self.sensor = CameraRange(self.pipeline, render=self._render, pose=self._pose, mount_x_m=self.mount_x_m,
                                   params=params, on_frame=self._on_frame, mount_y_m=self.mount_y_m,
                                   yaw_rate=lambda: twin.yaw_rate_rad_s, curvature=self._curvature,
-                                  predictor=predictor_for(self.mount_x_m, self.mount_y_m) if predictor_for else None)
+                                  predictor=predictor_for(self.mount_x_m, self.mount_y_m) if predictor_for else None,
+                                  on_capture=self._capture, pipelined=bool(pipelined))
+
+    @property
+    def pipelined(self) -> bool:
+        """Whether frames are processed on a background thread while the next is rendered."""
+        return self.sensor.pipelined and self.sensor.params.latency == "fixed"
+
+    @property
+    def recorder(self):
+        """A :class:`~twin.record.recorder.Recorder` that gets every frame (set by the run; None: none).
+        Setting one makes the loop sequential (the log's messages keep the order of a sequential run)."""
+        return self._recorder
+
+    @recorder.setter
+    def recorder(self, value) -> None:
+        self._recorder = value
+        if value is not None:
+            self.sensor.pipelined = False
 
     def _curvature(self):
         """The lane's curvature for the AEB course (1/m), or None without a lane estimate."""
@@ -140,12 +171,21 @@ class CameraLoop:
         s = self.twin.state()
         return EgoPose(s.chassis_x_m, s.chassis_y_m, s.yaw_rad, s.speed_mps)
 
-    def _on_frame(self, rec: FrameRecord) -> None:
+    def _capture(self, stamp_s: float) -> dict:
+        """What a frame's row needs of the world when the frame is taken (on the simulation's thread)."""
         true_gap = (float(self.true_gap_fn()) if self.true_gap_fn is not None
                     else self.ped_x_m - self.twin.state().mount_x_m)
-        gt_box, best_iou, labels = None, 0.0, None
+        labels = None
         if self.ground_truth:
-            labels = pedestrian_labels(self.cam, self.twin.pedestrians, rec.stamp_s, full_silhouettes=False)
+            labels = pedestrian_labels(self.cam, self.twin.pedestrians, stamp_s, full_silhouettes=False)
+        brake_nm = self.twin.actuation.brake_request_nm if self._writer is not None else None
+        return {"true_gap_m": true_gap, "labels": labels, "brake_request_nm": brake_nm}
+
+    def _on_frame(self, rec: FrameRecord) -> None:
+        ctx = rec.context
+        true_gap, labels = ctx["true_gap_m"], ctx["labels"]
+        gt_box, best_iou = None, 0.0
+        if labels is not None:
             gt_box = labels[0]["bbox_visible"] if labels else None
             if gt_box is not None:
                 boxes = [o.box.xyxy for o in rec.result.observations]
@@ -164,13 +204,13 @@ class CameraLoop:
         for listener in self.frame_listeners:
             listener(rec, labels)
         if self._writer is not None:
-            self._writer.write(self._annotate(rec, gt_box, true_gap))
-        if self.recorder is not None:
-            self.recorder.camera_frame(rec.stamp_s, rec.rgb, self.camera_model, rec.result.observations,
-                                       self.mount_x_m, None if labels is None else [lb["bbox_visible"] for lb in labels],
-                                       self._pose(), self.twin.yaw_rate_rad_s, rec.curvature_1pm)
+            self._writer.write(self._annotate(rec, gt_box, true_gap, ctx["brake_request_nm"]))
+        if self._recorder is not None:
+            self._recorder.camera_frame(rec.stamp_s, rec.rgb, self.camera_model, rec.result.observations,
+                                        self.mount_x_m, None if labels is None else [lb["bbox_visible"] for lb in labels],
+                                        rec.ego, rec.yaw_rate_rad_s, rec.curvature_1pm)
 
-    def _annotate(self, rec: FrameRecord, gt_box, true_gap: float) -> np.ndarray:
+    def _annotate(self, rec: FrameRecord, gt_box, true_gap: float, brake_nm: float) -> np.ndarray:
         m = rec.measurement
         if m is None:
             target = "no target"
@@ -178,7 +218,6 @@ class CameraLoop:
             target = f"track {m.distance_m:5.1f} m  rate {m.range_rate_mps:+.1f} m/s"
         else:
             target = f"range {m.distance_m:5.1f} m"
-        brake_nm = self.twin.actuation.brake_request_nm
         return annotate_frame(rec.rgb, gt_box, rec.result.observations,
                               (f"t {rec.stamp_s:5.2f} s   true gap {true_gap:5.1f} m", target,
                                f"brake cmd {brake_nm:6.0f} N.m"))
@@ -216,7 +255,13 @@ class CameraLoop:
         }
 
     def close(self) -> None:
-        """Release the renderer and finish the video."""
+        """Finish the frames in flight, release the renderer and finish the video."""
+        try:
+            self.sensor.drain()
+        finally:
+            self._close_outputs()
+
+    def _close_outputs(self) -> None:
         if self._writer is not None:
             self._writer.release()
             self._writer = None

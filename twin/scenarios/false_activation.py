@@ -224,8 +224,8 @@ class CameraAttribution:
             return
         use_tracks = tracker is not None
         ests, srcs = pedestrian_estimates(rec.result, loop.mount_x_m, loop.mount_y_m, use_tracks)
-        pose = loop._pose()
-        c = loop.sensor.predictor.nearest(ests, pose.speed_mps, float(loop.twin.yaw_rate_rad_s), rec.curvature_1pm)
+        pose = rec.ego if rec.ego is not None else loop._pose()          # the car when the frame was taken
+        c = loop.sensor.predictor.nearest(ests, pose.speed_mps, float(rec.yaw_rate_rad_s), rec.curvature_1pm)
         if c is None:
             return
         src = srcs[c.index]
@@ -245,7 +245,7 @@ class CameraAttribution:
         tracks = getattr(tracker, "_tracks", None)
         if tracks is None:
             return [(t.track_id, t.longitudinal_m, t.lateral_m) for t in rec.result.tracks]
-        pose = self.loop._pose()
+        pose = rec.ego if getattr(rec, "ego", None) is not None else self.loop._pose()   # the car at the frame
         c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
         out = []
         for t in tracks:

@@ -12,7 +12,7 @@ from twin.scenarios.braking import TRACE_COLUMNS, BrakeScenario, run_brake
 
 
 def run_and_write(cfg: BrakeScenario, out: Path, plots: bool = True, video: bool = True, models=None,
-                  log=None) -> dict:
+                  log=None, pipelined=None) -> dict:
     """Run ``cfg``; write ``metrics.json``, ``trace.csv`` and (optionally) PNG plots to ``out``.
 
     Camera runs (``perception="camera"``) also write ``video.mp4`` (annotated camera frames, unless
@@ -21,7 +21,8 @@ def run_and_write(cfg: BrakeScenario, out: Path, plots: bool = True, video: bool
     apart from the wall-clock keys ``wall_time_s`` and ``real_time_factor``).
 
     ``log`` (:class:`~twin.record.recorder.LogOptions`, or None) adds ``run.mcap`` (``log.mcap``) and/or the
-    live view; the other outputs are the same with or without it.
+    live view; the other outputs are the same with or without it. ``pipelined``: the camera loop's mode
+    (:func:`~twin.scenarios.braking.run_brake`; the outputs are the same either way).
     """
     with atomic_output_dir(Path(out)) as tmp:
         camera = cfg.perception == "camera"
@@ -31,7 +32,7 @@ def run_and_write(cfg: BrakeScenario, out: Path, plots: bool = True, video: bool
             recorder = recorder_for(log, tmp, "brake", cfg.model_dump(mode="json"))
         try:
             run = run_brake(cfg, models=models, video_path=tmp / "video.mp4" if camera and video else None,
-                            recorder=recorder)
+                            recorder=recorder, pipelined=pipelined)
         finally:
             if recorder is not None:
                 recorder.close()

@@ -26,12 +26,24 @@ Frame source. Live runs render each frame when it is due (``render``, ``pose``, 
 returning the logged frames (:class:`CapturedFrame`: the image and the car's pose, yaw rate and lane
 curvature logged with it) as their time comes, so the same pipeline, conflict gate and latency model run on
 recorded frames. Without ``frame_source`` nothing changes.
+
+Pipelining. With ``pipelined=True`` (live frames and the ``fixed`` latency model only) the perception step of
+a frame runs on one background thread while the caller goes on stepping the physics and renders the next
+frame: frame k+1 is rendered while the detector works on frame k, on another core. Everything the step
+reads about the car (pose, yaw rate, lane curvature, and ``on_capture``'s context) is sampled on the
+calling thread when the frame is taken; the frames are processed one at a time in the order they were
+taken, ``on_frame`` runs on that thread right after its frame's step (so it sees the tracker as it was then);
+and a frame's measurement is waited for, if need be, when its delivery time (capture + ``fixed_latency_s``)
+comes. The controller therefore gets the same measurements at the same simulation times as in the
+sequential loop, and the run is the same byte for byte; only the wall clock differs. Call :meth:`drain` at
+the end of a run to finish the frames still in flight (``frames`` holds every frame after it).
 """
 from __future__ import annotations
 
 import math
 import time
 from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Literal, Optional
 
@@ -127,6 +139,12 @@ class FrameRecord:
     wall_s: float
     rgb: np.ndarray | None = None
     curvature_1pm: Optional[float] = None
+    ego: object = None
+    """The car's :class:`~perception.tracking.tracker.EgoPose` when the frame was taken."""
+    yaw_rate_rad_s: float = 0.0
+    """The car's yaw rate when the frame was taken, rad/s."""
+    context: object = None
+    """What ``on_capture`` returned when the frame was taken (None without it)."""
 
 
 @dataclass
@@ -142,7 +160,11 @@ class CameraRange:
     ``frame_source(time_s)``, if given, replaces the rate schedule and ``render``, ``pose``, ``yaw_rate``,
     ``curvature`` (which may then be None): called at every :meth:`observe`, it returns the next
     :class:`CapturedFrame` taken by ``time_s``, or None when there is none (yet); each one returned is
-    processed at its own stamp.
+    processed at its own stamp. ``on_capture(time_s)``, if given, is called on the calling thread when a live
+    frame is taken; what it returns is the record's ``context`` (e.g. the frame's ground truth). ``pipelined``
+    runs the perception steps on a background thread (see the module notes; live frames with the ``fixed``
+    latency model only, else it is ignored); ``captures`` lists the stamps of the frames taken so far, at once
+    (``frames`` fills as their steps finish).
     """
 
     pipeline: PerceptionPipeline
@@ -156,10 +178,15 @@ class CameraRange:
     curvature: object = None
     predictor: Optional[PathConflictPredictor] = None
     frame_source: object = None
+    on_capture: object = None
+    pipelined: bool = False
     frames: list[FrameRecord] = field(default_factory=list, init=False)
+    captures: list[float] = field(default_factory=list, init=False)
     _next_frame_s: float = field(default=0.0, init=False)
     _in_flight: deque = field(default_factory=deque, init=False)
     _latest: Optional[RangeMeasurement] = field(default=None, init=False)
+    _pending: deque = field(default_factory=deque, init=False)
+    _executor: Optional[ThreadPoolExecutor] = field(default=None, init=False)
 
     def __post_init__(self) -> None:
         if self.predictor is not None:
@@ -187,28 +214,69 @@ class CameraRange:
         ego = self.pose()
         yaw_rate = float(self.yaw_rate()) if self.yaw_rate is not None else 0.0
         curvature = self.curvature() if self.curvature is not None else None
-        self._process(time_s, rgb, t0, ego, yaw_rate, curvature)
+        context = self.on_capture(time_s) if self.on_capture is not None else None
+        self.captures.append(time_s)
+        if self.pipelined and self.params.latency == "fixed":
+            if self._executor is None:
+                self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="camera-perception")
+            t_submit = time.perf_counter()
+            future = self._executor.submit(self._step, time_s, rgb, t_submit, ego, yaw_rate, curvature, context)
+            self._pending.append((time_s + self.params.fixed_latency_s, future))
+            return
+        self._deliver(self._step(time_s, rgb, t0, ego, yaw_rate, curvature, context))
 
     def _process(self, time_s: float, rgb: np.ndarray, t0: float, ego, yaw_rate: float,
-                 curvature: Optional[float]) -> None:
+                 curvature: Optional[float], context=None) -> None:
         """The pipeline, the conflict gate and the latency model on one frame taken at ``time_s``
         (``t0``: the wall clock when its processing began)."""
+        self._deliver(self._step(time_s, rgb, t0, ego, yaw_rate, curvature, context))
+
+    def _step(self, time_s: float, rgb: np.ndarray, t0: float, ego, yaw_rate: float, curvature: Optional[float],
+              context) -> FrameRecord:
+        """The perception step of one frame (on the background thread when pipelined): pipeline, conflict
+        gate, ``on_frame``; returns the record (``frames`` gets it here, in the frames' order)."""
         res = self.pipeline.process(rgb, time_s, ego)
         meas = conflict_range(res, time_s, self.mount_x_m, self.mount_y_m, self.predictor, ego.speed_mps, yaw_rate,
                               curvature, self.pipeline.tracker is not None)
         wall = time.perf_counter() - t0
-        latency = self.params.fixed_latency_s if self.params.latency == "fixed" else wall
-        if meas is not None:
-            self._in_flight.append((time_s + latency, meas))
-        record = FrameRecord(time_s, res, meas, wall, rgb, curvature)
+        record = FrameRecord(time_s, res, meas, wall, rgb, curvature, ego, yaw_rate, context)
         if self.on_frame is not None:
             self.on_frame(record)
         record.rgb = None  # frames are not kept (memory); on_frame may use them
         self.frames.append(record)
+        return record
+
+    def _deliver(self, record: FrameRecord) -> None:
+        """Queue a finished frame's measurement for the controller at capture time + latency."""
+        if record.measurement is not None:
+            latency = self.params.fixed_latency_s if self.params.latency == "fixed" else record.wall_s
+            self._in_flight.append((record.stamp_s + latency, record.measurement))
+
+    def _collect(self, time_s: float) -> None:
+        """Wait for the pipelined frames whose delivery time has come by ``time_s`` and queue their results."""
+        p = self._pending
+        while p and p[0][0] <= time_s + 1e-9:
+            self._deliver(p.popleft()[1].result())
+
+    def drain(self) -> None:
+        """Finish every frame still in flight (pipelined) and stop the background thread; idempotent.
+
+        Measurements of frames whose delivery time has not come stay undelivered, as in the sequential loop.
+        An error of a frame's step is raised here (or at its delivery).
+        """
+        try:
+            while self._pending:
+                self._pending.popleft()[1].result()   # its record is in ``frames``; the run has ended
+        finally:
+            if self._executor is not None:
+                self._executor.shutdown(wait=True, cancel_futures=True)
+                self._executor = None
 
     def poll(self, time_s: float, true_distance_m: float | None = None) -> Optional[RangeMeasurement]:
         """Latest measurement delivered by ``time_s`` (None before the first); ``true_distance_m`` unused."""
         self.observe(time_s)
+        if self._pending:
+            self._collect(time_s)
         q = self._in_flight
         while q and q[0][0] <= time_s + 1e-9:
             self._latest = q.popleft()[1]

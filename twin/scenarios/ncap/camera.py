@@ -108,10 +108,10 @@ class NcapCamera:
             Whether that conflict came from the latest delivered frame (False: that frame saw no conflict).
         """
         sensor = self.loop.sensor
-        n = len(sensor.frames)
+        n = len(sensor.captures)
         m = sensor.poll(time_s)
-        if len(sensor.frames) > n:
-            self.travel_at[sensor.frames[-1].stamp_s] = travelled_m
+        if len(sensor.captures) > n:          # a frame was taken now (its step may still be running)
+            self.travel_at[sensor.captures[-1]] = travelled_m
         if m is None:
             return None, None, False
         latest = None
