@@ -20,7 +20,14 @@ Reported: wall time and runs per minute of each, ``speedup_2_workers`` = local_1
 local_2 wall time, and whether the tables are identical row for row, leaving out the wall-clock columns
 (:data:`WALL_CLOCK_SUFFIXES`). Each worker runs with its thread budget (:mod:`perception.threads`): the
 one-worker legs with every core (a camera run then pipelines: it detects frame k while it renders frame
-k+1), the two-worker legs with one thread each. ``leg_threads`` records the budgets.
+k+1), the two-worker legs with one thread each; each leg's ``threads_per_run`` records it.
+
+The camera bench adds ``local_1_one_thread``: one worker held to one thread (a sequential camera loop), the
+work of one of the two-worker legs' workers. ``scaling_2_workers_one_thread`` = its time / local_2's is how
+close two workers come to twice one worker's throughput at the same per-run budget (2.0 when they do not
+contend at all); ``speedup_2_workers`` is what a user sees going from ``--workers 1`` (which already uses
+both cores through the pipelined loop) to ``--workers 2``. The camera's one-worker legs run in a fresh
+process each (llvmpipe sizes its rasterizer pool once per process), their start-up timed with them.
 """
 from __future__ import annotations
 
@@ -82,6 +89,20 @@ def _table(out: Path) -> list[dict]:
             for row in pq.read_table(out / "results.parquet").to_pylist()]
 
 
+def _sweep_counts(jobs, run_fn, out: Path, kw: dict) -> tuple[int, int]:
+    from twin.scenarios.ncap.sweep import run_sweep
+    res = run_sweep(jobs, run_fn, out, progress=False, **kw)
+    return res.n_ok, res.n_error
+
+
+def _in_fresh_process(jobs, run_fn, out: Path, kw: dict) -> tuple[int, int]:
+    """``run_sweep`` in a new process (forkserver; its start-up is part of the leg's time); ``(ok, errors)``."""
+    from concurrent.futures import ProcessPoolExecutor
+    from twin.scenarios.ncap.sweep import _mp_context
+    with ProcessPoolExecutor(max_workers=1, mp_context=_mp_context()) as ex:
+        return ex.submit(_sweep_counts, jobs, run_fn, out, kw).result()
+
+
 def camera_jobs(runs: int) -> list:
     """``runs`` jobs of :data:`CAMERA_PARAMS` with ``perception="camera"``, seeds 0 … runs − 1 (for ``ncap_run``)."""
     from twin.scenarios.ncap.sweep import Job
@@ -125,17 +146,26 @@ def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True, perception: 
     tables: dict[str, list] = {}
     ray_startup_s = None
     with tempfile.TemporaryDirectory(prefix="twin-bench-sweep-") as tmp:
-        def leg(name: str, **kw) -> None:
+        def leg(name: str, fresh: bool = False, **kw) -> None:
             out = Path(tmp) / name
             t0 = time.perf_counter()
-            res = run_sweep(jobs, run_fn, out, progress=False, **kw)
+            if fresh:
+                n_ok, n_error = _in_fresh_process(jobs, run_fn, out, kw)
+            else:
+                res = run_sweep(jobs, run_fn, out, progress=False, **kw)
+                n_ok, n_error = res.n_ok, res.n_error
             wall = time.perf_counter() - t0
-            legs[name] = {"wall_s": wall, "runs_per_min": 60.0 * len(jobs) / wall, "ok": res.n_ok,
-                          "errors": res.n_error, "threads_per_run": split_cores(kw["workers"]),
+            legs[name] = {"wall_s": wall, "runs_per_min": 60.0 * len(jobs) / wall, "ok": n_ok,
+                          "errors": n_error, "threads_per_run": kw.get("threads_per_run") or split_cores(kw["workers"]),
                           "load_avg_1min": os.getloadavg()[0], **{k: v for k, v in kw.items()}}
             tables[name] = _table(out)
 
-        leg("local_1", workers=1, backend="local")
+        if camera:
+            # each one-worker leg in a process of its own: llvmpipe sizes its rasterizer pool once per process
+            leg("local_1", fresh=True, workers=1, backend="local")
+            leg("local_1_one_thread", fresh=True, workers=1, backend="local", threads_per_run=1)
+        else:
+            leg("local_1", workers=1, backend="local")
         leg("local_2", workers=2, backend="local")
         if ray:
             from twin.scenarios.ncap.sweep import _ray_init
@@ -152,6 +182,7 @@ def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True, perception: 
     names = list(tables)
     identical = all(tables[n] == tables[names[0]] for n in names)
     speedup = legs["local_1"]["wall_s"] / legs["local_2"]["wall_s"]
+    scaling = (legs["local_1_one_thread"]["wall_s"] / legs["local_2"]["wall_s"]) if camera else None
     result = {
         "perception": perception, "runs": runs,
         **({"scenario": CAMERA_SCENARIO, "params": CAMERA_PARAMS, "seeds": list(range(runs))} if camera else
@@ -162,6 +193,7 @@ def bench_sweep(runs: int = 8, repeats: int = 40, ray: bool = True, perception: 
         "runs_per_min_1_worker": legs["local_1"]["runs_per_min"],
         "runs_per_min_2_workers": legs["local_2"]["runs_per_min"],
         "identical_tables": identical,
+        **({"scaling_2_workers_one_thread": scaling} if camera else {}),
         "errors": sum(leg["errors"] for leg in legs.values()),
         "targets": targets,
         "meets_targets": bool(speedup >= targets["speedup_2_workers"] and identical

@@ -196,5 +196,7 @@ def _sweep_lines(kind: str, r: dict, no_ray: bool) -> None:
                    f"{leg['errors']} errors, {leg['threads_per_run']} thread(s) a run, load {leg['load_avg_1min']:.2f}")
     ray_text = "" if no_ray else (f", Ray {r['ray_overhead_ratio']:.2f}× the local pool's time "
                                   f"(+{r['ray_startup_s']:.1f} s cluster start)")
-    click.echo(f"{kind}: speed-up {r['speedup_2_workers']:.2f} with 2 workers (target ≥ "
+    scaling = r.get("scaling_2_workers_one_thread")
+    scaling_text = "" if scaling is None else f" ({scaling:.2f} against one worker held to one thread)"
+    click.echo(f"{kind}: speed-up {r['speedup_2_workers']:.2f} with 2 workers{scaling_text} (target ≥ "
                f"{r['targets']['speedup_2_workers']}){ray_text}; identical tables: {r['identical_tables']}")

@@ -31,3 +31,26 @@ def test_bench_sweep_times_the_same_jobs_on_one_and_two_workers(tmp_path):
 def test_bench_sweep_refuses_bad_options(tmp_path, args, option):
     res = CliRunner().invoke(main, ["bench", "sweep", "--out", str(tmp_path / "b.json"), *args])
     assert res.exit_code == 2 and option in res.stderr and not (tmp_path / "b.json").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_bench_sweep_camera_times_camera_runs_and_the_physics_sweep_in_one_report(tmp_path):
+    out = tmp_path / "bench.json"
+    res = CliRunner().invoke(main, ["bench", "sweep", "--perception", "camera", "--camera-runs", "2", "--runs", "2",
+                                    "--repeats", "1", "--no-ray", "--out", str(out)], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    data = json.loads(out.read_text())
+    cam, phys = data["camera"], data["physics"]
+    assert set(cam["legs"]) == {"local_1", "local_1_one_thread", "local_2"} and set(phys["legs"]) == {"local_1", "local_2"}
+    assert cam["legs"]["local_1_one_thread"]["threads_per_run"] == 1 and cam["legs"]["local_2"]["threads_per_run"] == 1
+    for leg in cam["legs"].values():
+        assert leg["ok"] == 2 and leg["errors"] == 0
+    assert cam["identical_tables"] is True and cam["seeds"] == [0, 1] and cam["perception"] == "camera"
+    assert cam["speedup_2_workers"] == pytest.approx(cam["legs"]["local_1"]["wall_s"] / cam["legs"]["local_2"]["wall_s"])
+    assert cam["scaling_2_workers_one_thread"] == pytest.approx(
+        cam["legs"]["local_1_one_thread"]["wall_s"] / cam["legs"]["local_2"]["wall_s"])
+    assert data["meets_targets"] == (cam["meets_targets"] and phys["meets_targets"])
+    lines = res.output.splitlines()
+    assert sum(line.startswith("camera local_") for line in lines) == 3        # a line per leg
+    assert sum(line.startswith("physics local_") for line in lines) == 2
