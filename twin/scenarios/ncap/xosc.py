@@ -682,6 +682,82 @@ def declarations(path: Path) -> list[ParameterDecl]:
     return read_declarations(el) if el is not None else []
 
 
+def _scenario_values(root, path: Path, params: Mapping[str, object] | None,
+                     ego: EgoGeometry) -> tuple[list, set, dict]:
+    """(declarations, declared names, parameter values) of a scenario document: ``params`` and the MKZ's geometry replacing
+    the declared defaults; the document's top-level elements checked."""
+    _kids(root, "FileHeader", "ParameterDeclarations", "VariableDeclarations", "CatalogLocations", "RoadNetwork",
+          "Entities", "Storyboard")
+    _kids_header(root.find("FileHeader"))
+    decl_el = root.find("ParameterDeclarations")
+    decls = read_declarations(decl_el) if decl_el is not None else []
+    params = dict(params or {})
+    names = {d.name for d in decls}
+    unknown = sorted(set(params) - names)
+    if unknown:
+        raise ScenarioError(f"unknown parameter(s) {unknown}: {path.name} declares {sorted(names)}", path)
+    fixed = sorted(set(params) & set(EGO_SUBSTITUTES))
+    if fixed:
+        raise ScenarioError(f"parameter(s) {fixed} are the MKZ's own geometry and cannot be set", path)
+    overrides = {n: getattr(ego, f) for n, f in EGO_SUBSTITUTES.items() if n in names}
+    overrides.update(params)
+    return decls, names, evaluate_parameters(decls, overrides, path)
+
+
+def _catalog_dirs(root, path: Path, values: Mapping) -> dict[str, Path]:
+    """The ``CatalogLocations`` of a scenario document: catalog kind → folder (absolute)."""
+    cat_dirs = {}
+    loc = root.find("CatalogLocations")
+    if loc is not None:
+        for c in _kids(loc, "VehicleCatalog", "PedestrianCatalog", "TrajectoryCatalog", "ManeuverCatalog",
+                       "EnvironmentCatalog", "RouteCatalog"):
+            d = _one(c, "Directory")
+            cat_dirs[c.tag] = (path.parent / str(resolve(d.get("path"), values))).resolve()
+    return cat_dirs
+
+
+def _road_file(reader: "_Reader", root, path: Path, values: Mapping) -> Path:
+    """The OpenDRIVE file of a scenario document's ``RoadNetwork`` (absolute)."""
+    rn = _one(root, "RoadNetwork", *[t for t in ("FileHeader", "ParameterDeclarations", "VariableDeclarations",
+                                                 "CatalogLocations", "Entities", "Storyboard")])
+    logic = _child(rn, ("LogicFile",))
+    return (path.parent / str(reader.val(logic, "filepath", values))).resolve()
+
+
+def scenario_files(path: Path, params: Mapping[str, object] | None = None,
+                   ego: EgoGeometry | None = None) -> list[Path]:
+    """Every file a run of a concrete scenario reads: the scenario, its catalogs and its road.
+
+    Parameters
+    ----------
+    path : Path
+        A scenario file.
+    params : mapping, optional
+        Parameter values, as :func:`load_scenario` (a parameter may choose the road, e.g. ``$RoadNetwork``).
+    ego : EgoGeometry, optional
+        The car (default: :func:`mkz_geometry`).
+
+    Returns
+    -------
+    list of Path
+        Absolute paths: the scenario file, every ``*.xosc`` of its ``CatalogLocations`` folders (the reader
+        looks for an entry in each of them) and its OpenDRIVE file, resolved as :func:`load_scenario` does.
+        A file may be missing (the run then reports it).
+
+    Raises
+    ------
+    ScenarioError
+        When the document or a parameter is refused (as :func:`load_scenario` would).
+    """
+    path = Path(path).resolve()
+    root = parse_root(path)
+    _, _, values = _scenario_values(root, path, params, ego or mkz_geometry())
+    cat_dirs = _catalog_dirs(root, path, values)
+    road = _road_file(_Reader(path, values, {}, cat_dirs), root, path, values)
+    catalogs = sorted({f for d in set(cat_dirs.values()) for f in d.glob("*.xosc")})
+    return [path, *catalogs, road]
+
+
 def load_scenario(path: Path, params: Mapping[str, object] | None = None,
                   ego: EgoGeometry | None = None) -> Scenario:
     """Read a concrete scenario with ``params`` replacing declared values and the MKZ as the ego.
@@ -707,37 +783,13 @@ def load_scenario(path: Path, params: Mapping[str, object] | None = None,
     path = Path(path).resolve()
     ego = ego or mkz_geometry()
     root = parse_root(path)
-    _kids(root, "FileHeader", "ParameterDeclarations", "VariableDeclarations", "CatalogLocations", "RoadNetwork",
-          "Entities", "Storyboard")
-    _kids_header(root.find("FileHeader"))
-    decl_el = root.find("ParameterDeclarations")
-    decls = read_declarations(decl_el) if decl_el is not None else []
-    params = dict(params or {})
-    names = {d.name for d in decls}
-    unknown = sorted(set(params) - names)
-    if unknown:
-        raise ScenarioError(f"unknown parameter(s) {unknown}: {path.name} declares {sorted(names)}", path)
-    fixed = sorted(set(params) & set(EGO_SUBSTITUTES))
-    if fixed:
-        raise ScenarioError(f"parameter(s) {fixed} are the MKZ's own geometry and cannot be set", path)
-    overrides = {n: getattr(ego, f) for n, f in EGO_SUBSTITUTES.items() if n in names}
-    overrides.update(params)
-    values = evaluate_parameters(decls, overrides, path)
+    decls, names, values = _scenario_values(root, path, params, ego)
     location = impact_location(values, names, path)
     var_el = root.find("VariableDeclarations")
     variables = _variables(var_el, path) if var_el is not None else {}
-    cat_dirs = {}
-    loc = root.find("CatalogLocations")
-    if loc is not None:
-        for c in _kids(loc, "VehicleCatalog", "PedestrianCatalog", "TrajectoryCatalog", "ManeuverCatalog",
-                       "EnvironmentCatalog", "RouteCatalog"):
-            d = _one(c, "Directory")
-            cat_dirs[c.tag] = (path.parent / str(resolve(d.get("path"), values))).resolve()
+    cat_dirs = _catalog_dirs(root, path, values)
     r = _Reader(path, values, variables, cat_dirs)
-    rn = _one(root, "RoadNetwork", *[t for t in ("FileHeader", "ParameterDeclarations", "VariableDeclarations",
-                                                 "CatalogLocations", "Entities", "Storyboard")])
-    logic = _child(rn, ("LogicFile",))
-    road = read_xodr((path.parent / str(r.val(logic, "filepath", values))).resolve())
+    road = read_xodr(_road_file(r, root, path, values))
     entities = {}
     for obj in _kids(_one(root, "Entities", "FileHeader", "ParameterDeclarations", "VariableDeclarations",
                           "CatalogLocations", "RoadNetwork", "Storyboard"), "ScenarioObject"):
