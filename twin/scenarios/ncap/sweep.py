@@ -31,19 +31,35 @@ Design notes:
   there is none): MuJoCo's GL contexts and torch do not survive ``fork``. ``ray``: ``ray.init(address=…)``
   joins a running cluster, or without an address starts a local one with ``num_cpus=workers``, no
   dashboard and every server on the loopback address (Ray then treats this machine as a single-node
-  cluster, ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``); each run is a ``ray.remote`` task. The result of a
-  run depends only on its job (its seed), so both backends give the same table, row for row.
+  cluster, ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``); each run is a ``ray.remote`` task. A loopback
+  ``ray_address`` (127.0.0.0/8, ``localhost``, ``::1``) is joined with the driver's node IP on loopback too
+  (Ray would otherwise swap it for the machine's network address). The result of a run depends only on its
+  job (its seed), so both backends give the same table, row for row.
+- **Files through Ray.** A Ray task needs no path of the head's. The run function declares which keyword
+  arguments are input files and what they reference (:class:`InputFiles`; :func:`ncap_run`: the scenario
+  with its catalogs and road, and the weights files of ``models``); :func:`pack_inputs` reads them once on
+  the head into one bundle (relative path → bytes, with a content hash) that is ``ray.put`` once. Each node
+  unpacks it into its cache (:func:`cache_root`, ``inputs/<hash>/``, kept for later sweeps) the first time
+  one of its tasks needs it, and the task's path arguments point at those copies; the ``result.json``
+  record keeps the job's own arguments (and paths into the copy in the metrics and the run's JSON files are
+  written as the head's), so ids, resume and the table do not depend on where a run went. The run writes
+  into a node-local temporary folder; the task returns its record and files, and the head writes them into
+  ``OUT/runs/<job_id>/`` atomically. A task lost with its node or worker is recorded as an error without a
+  folder, like a dead pool worker's, and the sweep goes on; a resume runs it again.
 - **Threads.** Each run gets a thread budget (:mod:`perception.threads`), by default the usable cores split
-  over the workers: the worker's initializer (pool), the task (Ray, whose ``num_cpus`` is the budget) or the
-  sweep itself (one worker) applies it before the run renders or loads a model, so two workers on two cores
-  run one detector thread and one rasterizer each instead of four or more each. The budget changes no
-  result (the table is identical for every worker count).
+  over the workers (1 on a joined Ray cluster, whose nodes are other machines; a budget larger than every
+  alive node's CPU count is refused rather than left waiting): the worker's initializer (pool), the task
+  (Ray, whose ``num_cpus`` is the budget) or the sweep itself (one worker) applies it before the run
+  renders or loads a model, so two workers on two cores run one detector thread and one rasterizer each
+  instead of four or more each. The budget changes no result (the table is identical for every worker
+  count).
 - **Order.** Rows follow the jobs' order, whatever order the runs finish in. The table is refreshed as
   runs finish (at most every :data:`TABLE_REFRESH_S` seconds) and written once more at the end, each time
   atomically.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -52,12 +68,13 @@ import os
 import re
 import shutil
 import sys
+import tempfile
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator, Literal, Mapping, Optional, Sequence
+from typing import Any, Callable, Iterable, Iterator, Literal, Mapping, Optional, Sequence
 
 from perception.threads import MAX_THREADS, apply_thread_budget, split_cores
 from twin.artifacts import (RUN_MARKER, OutputError, Terminated, atomic_output_dir, atomic_output_file, check_output_dir,
@@ -165,6 +182,30 @@ def _error_record(job: Job, err: BaseException, wall_s: float = 0.0) -> dict:
             "metrics": {}, "wall_s": wall_s}
 
 
+def _run_into(run_fn: Callable[..., Mapping[str, Any]], job: Job, folder: Path, kwargs: Mapping[str, Any],
+              t0: float, back: Optional[tuple[str, str]] = None) -> dict:
+    """Run ``job`` into ``folder`` with the keyword arguments ``kwargs`` (the job's, or their node-local copies)
+    and write its ``result.json``; the record holds the job's own keyword arguments. ``back``: (node-local
+    input folder, the head's) — the node-local paths in the metrics, the error and the run's JSON files are
+    written as the head's."""
+    try:
+        metrics = run_fn(params=dict(job.params), out=folder, **kwargs)
+        if not isinstance(metrics, Mapping):
+            raise TypeError(f"the run function returned {type(metrics).__name__}, not a dict of metrics")
+        record = {"job_id": job.job_id, "key": job.key, "params": job.params, "kwargs": _plain(job.kwargs),
+                  "status": "ok", "error": None, "metrics": _plain(metrics)}
+    except Exception as err:     # noqa: BLE001 - a failing run is a result, not the sweep's end
+        (folder / ERROR_FILE).write_text(traceback.format_exc())
+        record = _error_record(job, err)
+    if back is not None:
+        record["metrics"] = _map_paths(record["metrics"], *back)
+        record["error"] = _map_paths(record["error"], *back)
+        _map_json_files(folder, *back)
+    record["wall_s"] = time.perf_counter() - t0
+    write_json(folder / RESULT_FILE, record)
+    return record
+
+
 def execute(run_fn: Callable[..., Mapping[str, Any]], job: Job, runs_dir: Path) -> dict:
     """Run one job into ``runs_dir/<job_id>`` (atomically) and return its record (also its ``result.json``).
 
@@ -192,17 +233,7 @@ def execute(run_fn: Callable[..., Mapping[str, Any]], job: Job, runs_dir: Path) 
     t0 = time.perf_counter()
     try:
         with atomic_output_dir(Path(runs_dir) / job.job_id, option="--out", tool="twin sweep") as tmp:
-            try:
-                metrics = run_fn(params=dict(job.params), out=tmp, **job.kwargs)
-                if not isinstance(metrics, Mapping):
-                    raise TypeError(f"the run function returned {type(metrics).__name__}, not a dict of metrics")
-                record = {"job_id": job.job_id, "key": job.key, "params": job.params, "kwargs": _plain(job.kwargs),
-                          "status": "ok", "error": None, "metrics": _plain(metrics)}
-            except Exception as err:     # noqa: BLE001 - a failing run is a result, not the sweep's end
-                (tmp / ERROR_FILE).write_text(traceback.format_exc())
-                record = _error_record(job, err)
-            record["wall_s"] = time.perf_counter() - t0
-            write_json(tmp / RESULT_FILE, record)
+            record = _run_into(run_fn, job, tmp, job.kwargs, t0)
     except OutputError as err:            # the run's folder is taken by something else: recorded, not written
         return _error_record(job, err, time.perf_counter() - t0)
     except (KeyboardInterrupt, Terminated):
@@ -283,6 +314,296 @@ def write_tables(out: Path, rows: Sequence[Mapping[str, Any]]) -> None:
         pcsv.write_csv(table, tmp)
 
 
+# ================================================================================================ files through Ray
+INPUT_CACHE_ENV = "TWIN_SWEEP_CACHE"
+"""Environment variable naming a node's cache folder for Ray sweeps (default: :func:`cache_root`)."""
+
+
+@dataclass(frozen=True)
+class InputFiles:
+    """The input files of a run function, for a backend that ships them to its workers (Ray).
+
+    Attach it to the run function (``run_fn.sweep_inputs = InputFiles(…)``, or :func:`declare_inputs`).
+
+    Parameters
+    ----------
+    kwargs : tuple of str
+        The keyword arguments that name an input file: a name (``"scenario_file"``) or a dotted path into a
+        mapping argument (``"models.detector"``). A value that is no file on the head (None, missing, a name
+        such as ``coco-ssdlite``) is passed on unchanged.
+    references : callable, optional
+        ``references(path, params) -> iterable of paths``: the further files that the file ``path``
+        (absolute) needs in a run with the parameters ``params`` (a scenario's catalogs and road, for
+        instance); a relative path is relative to ``path``'s folder, a folder stands for every file under
+        it. Called on the head only. When it raises, only ``path`` is shipped (the run then reports what is
+        missing, as it would on the head).
+    """
+
+    kwargs: tuple[str, ...]
+    references: Optional[Callable[[Path, Mapping[str, Any]], Iterable[Any]]] = None
+
+
+def declare_inputs(*kwargs: str, references: Optional[Callable[[Path, Mapping[str, Any]], Iterable[Any]]] = None):
+    """Decorator: declare which keyword arguments of a run function are input files (:class:`InputFiles`).
+
+    Examples
+    --------
+    >>> @declare_inputs("data", references=lambda path, params: [path.parent / "lookup.csv"])
+    ... def run(params, out, data): ...
+    """
+    spec = InputFiles(tuple(kwargs), references)
+
+    def attach(fn):
+        fn.sweep_inputs = spec
+        return fn
+    return attach
+
+
+@dataclass(frozen=True)
+class InputBundle:
+    """The input files of a sweep, packed once on the head (:func:`pack_inputs`).
+
+    Attributes
+    ----------
+    root : str
+        The head's folder that the paths are relative to (the deepest one holding every file).
+    files : dict
+        Relative POSIX path → content.
+    digest : str
+        SHA-256 of the paths and contents (:func:`bundle_digest`): the name of the node-local copy.
+    """
+
+    root: str
+    files: Mapping[str, bytes]
+    digest: str
+
+
+def bundle_digest(files: Mapping[str, bytes]) -> str:
+    """SHA-256 (hex) of relative paths and contents, independent of their order."""
+    h = hashlib.sha256()
+    for rel in sorted(files):
+        h.update(rel.encode())
+        h.update(b"\0")
+        h.update(hashlib.sha256(files[rel]).digest())
+    return h.hexdigest()
+
+
+def _get_key(kwargs: Mapping[str, Any], dotted: str) -> Any:
+    value: Any = kwargs
+    for part in dotted.split("."):
+        if not isinstance(value, Mapping) or part not in value:
+            return None
+        value = value[part]
+    return value
+
+
+def _set_key(kwargs: Mapping[str, Any], dotted: str, new: Any) -> dict:
+    """A copy of ``kwargs`` with the (dotted) key set to ``new``; the mappings on the way are copied too."""
+    head, _, rest = dotted.partition(".")
+    out = dict(kwargs)
+    out[head] = _set_key(out[head], rest, new) if rest else new
+    return out
+
+
+def _safe_rel(rel: str) -> Path:
+    """A relative path of a bundle or a run folder, refused when absolute or climbing out (``..``)."""
+    from pathlib import PurePosixPath
+    pure = PurePosixPath(rel)
+    if pure.is_absolute() or not pure.parts or any(part in ("", ".", "..") for part in pure.parts):
+        raise ValueError(f"{rel!r} is not a relative path inside the folder")
+    return Path(*pure.parts)
+
+
+def pack_inputs(run_fn: Callable, jobs: Sequence[Job]) -> tuple[Optional[InputBundle], list[dict]]:
+    """Pack the input files of ``jobs`` (their :class:`InputFiles` arguments and references) into one bundle.
+
+    Parameters
+    ----------
+    run_fn : callable
+        The run function; its ``sweep_inputs`` (:class:`InputFiles`) says which arguments are files.
+    jobs : sequence of Job
+        The jobs to run.
+
+    Returns
+    -------
+    bundle : InputBundle or None
+        Every file the jobs name or reference, read once; None when there is none (or no declaration).
+    rewrites : list of dict
+        For each job, its file arguments (dotted key) → their path in the bundle.
+    """
+    spec = getattr(run_fn, "sweep_inputs", None)
+    if not isinstance(spec, InputFiles):
+        return None, [{} for _ in jobs]
+    named: list[dict[str, Path]] = []
+    files: set[Path] = set()
+    seen: dict = {}
+    for job in jobs:
+        mine = {}
+        for key in spec.kwargs:
+            value = _get_key(job.kwargs, key)
+            if not isinstance(value, (str, os.PathLike)) or not str(value) or not Path(value).is_file():
+                continue
+            path = Path(value).resolve()
+            mine[key] = path
+            files.add(path)
+            if spec.references is None:
+                continue
+            memo = (path, _canonical(job.params))
+            if memo not in seen:
+                try:
+                    seen[memo] = [(path.parent / Path(r)).resolve() for r in spec.references(path, dict(job.params))]
+                except Exception:       # noqa: BLE001 - the run reports a bad file, as it would on the head
+                    seen[memo] = []
+            for ref in seen[memo]:
+                if ref.is_dir():
+                    files.update(f.resolve() for f in ref.rglob("*") if f.is_file())
+                elif ref.is_file():
+                    files.add(ref)
+        named.append(mine)
+    if not files:
+        return None, [{} for _ in jobs]
+    root = Path(os.path.commonpath([str(f.parent) for f in files]))
+    data = {f.relative_to(root).as_posix(): f.read_bytes() for f in sorted(files)}
+    bundle = InputBundle(str(root), data, bundle_digest(data))
+    return bundle, [{k: p.relative_to(root).as_posix() for k, p in mine.items()} for mine in named]
+
+
+def cache_root() -> Path:
+    """This node's cache folder for Ray sweeps: ``$TWIN_SWEEP_CACHE``, else ``<tmp>/twin-sweep-<user>``.
+
+    It holds ``inputs/<digest>/`` (the unpacked input bundles, kept for later sweeps with the same files) and
+    ``runs/`` (the temporary folders of the runs in flight, removed once their files went to the head).
+    Anything in it may be deleted while no sweep runs on the node.
+    """
+    env = os.environ.get(INPUT_CACHE_ENV)
+    if env:
+        return Path(env)
+    user = str(os.getuid()) if hasattr(os, "getuid") else os.environ.get("USERNAME", "user")
+    return Path(tempfile.gettempdir()) / f"twin-sweep-{user}"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
+
+
+def _remove_orphans(folder: Path) -> None:
+    """Remove the temporary folders (``.PID.…``) in ``folder`` whose process is gone (a killed task)."""
+    for p in folder.glob(".*.*"):
+        pid = p.name.split(".")[1]
+        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            shutil.rmtree(p, ignore_errors=True)
+
+
+@dataclass(frozen=True)
+class _Shipped:
+    """A job's inputs as its Ray task gets them: the bundle's digest and head folder, the bundle's object
+    reference inside a tuple (so Ray hands the task the reference, and a node fetches the bundle only when its
+    cache lacks it) and the job's rewrites (dotted key → path in the bundle)."""
+
+    digest: str
+    root: str
+    ref: tuple
+    rewrites: Mapping[str, str]
+
+
+def _unpack(shipped: _Shipped) -> Path:
+    """The node-local copy of a bundle (``cache_root()/inputs/<digest>``), unpacked first if need be."""
+    folder = cache_root() / "inputs" / shipped.digest
+    if folder.is_dir():
+        return folder
+    import ray
+    bundle = ray.get(shipped.ref[0])
+    if bundle_digest(bundle.files) != shipped.digest:
+        raise RuntimeError(f"the input bundle {shipped.digest[:12]}… arrived with other contents")
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    _remove_orphans(folder.parent)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{os.getpid()}.", suffix=".partial", dir=folder.parent))
+    try:
+        for rel, data in bundle.files.items():
+            dest = tmp / _safe_rel(rel)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            dest.write_bytes(data)
+        try:
+            os.rename(tmp, folder)           # atomic: a copy is complete or absent
+        except OSError:
+            if not folder.is_dir():          # not another task's copy of the same bundle
+                raise
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return folder
+
+
+def _map_paths(value: Any, local: str, head: str) -> Any:
+    """``value`` (JSON data) with the node-local input folder ``local`` written as the head's ``head``."""
+    if isinstance(value, str):
+        return value.replace(local, head)
+    if isinstance(value, Mapping):
+        return {k: _map_paths(v, local, head) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_map_paths(v, local, head) for v in value]
+    return value
+
+
+def _map_json_files(folder: Path, local: str, head: str) -> None:
+    """The run's JSON files with the node-local input folder written as the head's."""
+    old, new = json.dumps(local)[1:-1].encode(), json.dumps(head)[1:-1].encode()
+    for f in folder.rglob("*.json"):
+        data = f.read_bytes()
+        if old in data:
+            f.write_bytes(data.replace(old, new))
+
+
+def _folder_files(folder: Path) -> dict[str, bytes]:
+    return {f.relative_to(folder).as_posix(): f.read_bytes() for f in sorted(folder.rglob("*")) if f.is_file()}
+
+
+def _execute_shipped(threads: int, run_fn, job: Job, shipped: Optional[_Shipped]) -> tuple[dict, dict]:
+    """A Ray task's body: run ``job`` on this node and return (its record, its folder's files).
+
+    The inputs are the node-local copies of the bundle (:func:`_unpack`); the run writes into a temporary
+    folder under ``cache_root()/runs``, removed once its files are read. The head writes them into
+    ``OUT/runs/<job_id>/`` (:func:`_store`).
+    """
+    apply_thread_budget(threads)
+    t0 = time.perf_counter()
+    kwargs: Mapping[str, Any] = job.kwargs
+    back = None
+    if shipped is not None:
+        local = _unpack(shipped)
+        for key, rel in shipped.rewrites.items():
+            kwargs = _set_key(kwargs, key, str(local / _safe_rel(rel)))
+        back = (str(local), shipped.root)
+    runs = cache_root() / "runs"
+    runs.mkdir(parents=True, exist_ok=True)
+    _remove_orphans(runs)
+    work = Path(tempfile.mkdtemp(prefix=f".{os.getpid()}.", suffix=f".{job.key}", dir=runs))
+    try:
+        record = _run_into(run_fn, job, work, kwargs, t0, back)
+        return record, _folder_files(work)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _store(runs_dir: Path, job: Job, record: dict, files: Mapping[str, bytes]) -> dict:
+    """Write a run's files, as its task returned them, into ``runs_dir/<job_id>`` (atomically); its record."""
+    try:
+        with atomic_output_dir(Path(runs_dir) / job.job_id, option="--out", tool="twin sweep") as tmp:
+            for rel, data in files.items():
+                dest = tmp / _safe_rel(rel)
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                dest.write_bytes(data)
+    except OutputError as err:            # the run's folder is taken by something else: recorded, not written
+        return _error_record(job, err, float(record.get("wall_s") or 0.0))
+    return record
+
+
 # ================================================================================================ backends
 def _pool_init(threads: int) -> None:
     global _POOL_WORKER
@@ -353,6 +674,49 @@ def _loopback_ray() -> None:
         ray_constants.ENABLE_RAY_CLUSTER = False
 
 
+def _loopback_host(address: str) -> Optional[str]:
+    """The loopback IP of a ``host:port`` Ray address on this machine (127.0.0.0/8, ``localhost``, ``::1``),
+    else None (another host, ``auto``, a ``ray://`` client address)."""
+    import ipaddress
+    text = address.strip()
+    if "://" in text:
+        return None
+    if text.startswith("["):
+        host = text[1:text.find("]")] if "]" in text else text[1:]
+    elif text.count(":") == 1:
+        host = text.split(":")[0]
+    else:
+        host = text
+    if host.lower() == "localhost":
+        return "127.0.0.1"
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        return None
+    return str(ip) if ip.is_loopback else None
+
+
+def _join_ray(address: str, **options) -> None:
+    """``ray.init(address=…)``; a loopback address joins with this node's IP set to the loopback one.
+
+    Ray replaces a loopback host (the cluster's address and ``_node_ip_address``) by this machine's network
+    address (:func:`ray._private.services.resolve_ip_for_localhost`) unless its cluster mode is off (as on
+    Windows and macOS); it is turned off for the join only, so that the driver stays on loopback.
+    """
+    import ray
+    host = _loopback_host(address)
+    if host is None:
+        ray.init(address=address, **options)
+        return
+    from ray._private import ray_constants
+    saved = ray_constants.ENABLE_RAY_CLUSTER
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        ray.init(address=address, _node_ip_address=host, **options)
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = saved
+
+
 def _ray_init(workers: int, ray_address: Optional[str], threads: int = 1) -> bool:
     """Join the cluster at ``ray_address`` or start a local one of ``workers × threads`` CPUs; whether this
     call started it."""
@@ -362,10 +726,21 @@ def _ray_init(workers: int, ray_address: Optional[str], threads: int = 1) -> boo
     if ray.is_initialized():
         return False
     if ray_address is not None:
-        ray.init(address=ray_address, log_to_driver=False, configure_logging=False)
+        _join_ray(ray_address, log_to_driver=False, configure_logging=False)
     else:
         ray.init(num_cpus=workers * threads, include_dashboard=False, log_to_driver=False, configure_logging=False)
     return True
+
+
+def _check_cluster_cpus(threads: int) -> None:
+    """Refuse a thread budget that no alive node of the Ray cluster can give (its tasks would wait forever)."""
+    import ray
+    cpus = [float(n.get("Resources", {}).get("CPU", 0.0)) for n in ray.nodes() if n.get("Alive")]
+    largest = max(cpus, default=0.0)
+    if threads > largest:
+        raise ValueError(f"threads_per_run={threads} exceeds the CPUs of every node of the Ray cluster (the "
+                         f"largest of its {len(cpus)} alive nodes has {largest:g}): a run of {threads} threads "
+                         f"could never be scheduled; give at most {largest:g}")
 
 
 def _run_ray(run_fn, jobs, todo, runs_dir, workers, threads, ray_address=None) -> Iterator[tuple[int, dict]]:
@@ -373,17 +748,24 @@ def _run_ray(run_fn, jobs, todo, runs_dir, workers, threads, ray_address=None) -
     started = _ray_init(workers, ray_address, threads)
     refs: dict = {}
     try:
-        task = ray.remote(num_cpus=threads, max_retries=0)(_execute_with_budget)
-        refs = {task.remote(threads, run_fn, jobs[i], runs_dir): i for i in todo}
+        _check_cluster_cpus(threads)
+        bundle, rewrites = pack_inputs(run_fn, [jobs[i] for i in todo])
+        bundle_ref = ray.put(bundle) if bundle is not None else None        # once, for every task
+        task = ray.remote(num_cpus=threads, max_retries=0)(_execute_shipped)
+        for i, rewrite in zip(todo, rewrites):
+            shipped = None if bundle is None else _Shipped(bundle.digest, bundle.root, (bundle_ref,), rewrite)
+            refs[task.remote(threads, run_fn, jobs[i], shipped)] = i
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
-                i = refs[ref]
+                i = refs.pop(ref)
                 try:
-                    record = ray.get(ref)
-                except Exception as err:    # noqa: BLE001 - a dead worker, a task error
-                    record = _error_record(jobs[i], err)
+                    record, files = ray.get(ref)
+                except Exception as err:    # noqa: BLE001 - a lost node or worker, an object lost with it …
+                    record = _error_record(jobs[i], err)     # no folder: a resume runs it again
+                else:
+                    record = _store(runs_dir, jobs[i], record, files)
                 yield i, record
     except BaseException:
         for ref in refs:
@@ -435,6 +817,24 @@ def ncap_run(params: dict, out: Path, scenario_file: str, perception: str = "tru
     row = {k: v for k, v in metrics.items() if k not in TIMING_KEYS}
     row["verdict"] = {k: v for k, v in verdict_of(metrics).items() if k != "models"}   # once per row: models.*
     return row
+
+
+def _ncap_references(path: Path, params: Mapping[str, Any]) -> list[Path]:
+    """The files a scenario file references in a run with ``params`` (catalogs, road); none for weights."""
+    if path.suffix.lower() != ".xosc":
+        return []
+    from twin.scenarios.ncap.xosc import scenario_files
+    return scenario_files(path, params, _mkz_geometry())
+
+
+@functools.lru_cache(maxsize=1)
+def _mkz_geometry():
+    from twin.scenarios.ncap.xosc import mkz_geometry
+    return mkz_geometry()
+
+
+ncap_run.sweep_inputs = InputFiles(("scenario_file", "models.detector", "models.box3d"),
+                                   references=_ncap_references)
 
 
 def _check_model_files(models: dict) -> None:
@@ -564,7 +964,9 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
     threads_per_run : int, optional
         The thread budget of each run (:mod:`perception.threads`: torch, onnxruntime, OpenMP, llvmpipe) and
         the ``num_cpus`` of each Ray task. Default: this machine's usable cores split over ``workers``
-        (:func:`perception.threads.split_cores`; 2 cores and 2 workers: 1 each, 1 worker: 2).
+        (:func:`perception.threads.split_cores`; 2 cores and 2 workers: 1 each, 1 worker: 2); 1 when joining
+        a cluster (``ray_address``), whose nodes are not this machine: each node then runs as many runs at a
+        time as it has CPUs.
 
     Returns
     -------
@@ -574,8 +976,8 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
     Raises
     ------
     ValueError
-        For an unknown backend, ``workers < 1``, a ``ray_address`` with the local backend, or two jobs with
-        the same id.
+        For an unknown backend, ``workers < 1``, a ``ray_address`` with the local backend, two jobs with the
+        same id, or (Ray) a ``threads_per_run`` larger than every alive node's CPU count.
     twin.artifacts.OutputError
         When ``out`` is refused.
     """
@@ -588,7 +990,12 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
         raise ValueError("ray_address applies to backend='ray' only")
     if not all(isinstance(j, Job) for j in jobs):
         raise TypeError("jobs must be Job instances")
-    threads = split_cores(int(workers)) if threads_per_run is None else threads_per_run
+    if threads_per_run is not None:
+        threads = threads_per_run
+    elif backend == "ray" and ray_address is not None:
+        threads = 1                      # a joined cluster's nodes are not this machine: one CPU a run
+    else:
+        threads = split_cores(int(workers))
     if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= MAX_THREADS:
         raise ValueError(f"threads_per_run={threads!r}: allowed integer range [1, {MAX_THREADS}]")
     ids = [j.job_id for j in jobs]
@@ -651,4 +1058,5 @@ def previous_meta(out: Path) -> Optional[dict]:
 
 
 __all__ = ["Job", "SweepResult", "previous_meta", "run_sweep", "ncap_run", "execute", "load_record", "record_row", "rows_table", "write_tables",
-           "prepare_out", "BACKENDS"]
+           "prepare_out", "BACKENDS", "InputFiles", "InputBundle", "declare_inputs", "pack_inputs", "bundle_digest",
+           "cache_root", "INPUT_CACHE_ENV"]

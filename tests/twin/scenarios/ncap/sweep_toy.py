@@ -5,6 +5,7 @@
 """
 from __future__ import annotations
 
+import json
 import os
 import sys
 import time
@@ -12,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.scenarios.ncap.sweep import Job, run_sweep
+from twin.scenarios.ncap.sweep import Job, declare_inputs, run_sweep
 
 
 def toy_run(params: dict, out: Path, seed: int = 0, delay_s: float = 0.0, fail_on: int | None = None,
@@ -61,6 +62,57 @@ def budget_run(params: dict, out: Path) -> dict:
     """The thread budget a run sees: :func:`perception.threads.thread_budget` and the libraries' variables."""
     from perception.threads import LIBRARY_ENV, thread_budget
     return {"budget": thread_budget(), **{k: os.environ.get(k) for k in LIBRARY_ENV}, "pid": os.getpid()}
+
+
+def _data_references(path: Path, params: dict) -> list[Path]:
+    """The files a data file of :func:`node_run` names, one a line, relative to its folder."""
+    return [path.parent / line for line in path.read_text().split()]
+
+
+@declare_inputs("data", references=_data_references)
+def node_run(params: dict, out: Path, data: str, delay_s: float = 0.0, calls: str | None = None) -> dict:
+    """A toy run that reads an input file tree and says where it ran (for the Ray cluster tests).
+
+    Parameters
+    ----------
+    params : dict
+        ``i`` (an index).
+    out : Path
+        The run's folder; ``copy.txt`` (the data file and what it references) and ``sub/where.json`` are
+        written there.
+    data : str
+        A data file naming further files, one a line, relative to its folder (declared an input file, so the
+        Ray backend ships it and them).
+    delay_s : float
+        Sleep before returning, s.
+    calls : str, optional
+        File to which ``i`` and the node id are appended when a call starts.
+
+    Returns
+    -------
+    dict
+        ``i``, ``text`` (the files' contents), ``data`` (the path read), ``node_id`` (the Ray node, or None
+        outside Ray) and ``cache`` (``$TWIN_SWEEP_CACHE`` of the process).
+    """
+    i = int(params["i"])
+    node = None
+    try:
+        import ray
+        if ray.is_initialized():
+            node = ray.get_runtime_context().get_node_id()
+    except ImportError:
+        pass
+    if calls:
+        with open(calls, "a") as fh:
+            fh.write(f"{i} {node}\n")
+    path = Path(data)
+    text = path.read_text() + "".join((path.parent / line).read_text() for line in path.read_text().split())
+    if delay_s:
+        time.sleep(delay_s)
+    (out / "copy.txt").write_text(text)
+    (out / "sub").mkdir()
+    (out / "sub" / "where.json").write_text(json.dumps({"data": str(data)}) + "\n")
+    return {"i": i, "text": text, "data": str(data), "node_id": node, "cache": os.environ.get("TWIN_SWEEP_CACHE")}
 
 
 def toy_jobs(n: int, **kwargs) -> list[Job]:
