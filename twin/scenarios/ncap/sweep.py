@@ -504,7 +504,7 @@ def _remove_orphans(folder: Path) -> None:
 class _Shipped:
     """A job's inputs as its Ray task gets them: the bundle's digest and head folder, the bundle's object
     reference inside a tuple (so Ray hands the task the reference, and a node fetches the bundle only when its
-    cache lacks it) and the job's rewrites (dotted key → path in the bundle)."""
+    cache lacks it; or the bundle itself) and the job's rewrites (dotted key → path in the bundle)."""
 
     digest: str
     root: str
@@ -517,8 +517,10 @@ def _unpack(shipped: _Shipped) -> Path:
     folder = cache_root() / "inputs" / shipped.digest
     if folder.is_dir():
         return folder
-    import ray
-    bundle = ray.get(shipped.ref[0])
+    bundle = shipped.ref[0]
+    if not isinstance(bundle, InputBundle):  # the object reference (a bundle itself: a run outside Ray)
+        import ray
+        bundle = ray.get(bundle)
     if bundle_digest(bundle.files) != shipped.digest:
         raise RuntimeError(f"the input bundle {shipped.digest[:12]}… arrived with other contents")
     folder.parent.mkdir(parents=True, exist_ok=True)

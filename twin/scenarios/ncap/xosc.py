@@ -684,8 +684,8 @@ def declarations(path: Path) -> list[ParameterDecl]:
 
 def _scenario_values(root, path: Path, params: Mapping[str, object] | None,
                      ego: EgoGeometry) -> tuple[list, set, dict]:
-    """(declarations, declared names, parameter values) of a scenario document: ``params`` and the MKZ's geometry replacing
-    the declared defaults; the document's top-level elements checked."""
+    """(declarations, declared names, parameter values) of a scenario document: ``params`` and the MKZ's
+    geometry replacing the declared defaults; the document's top-level elements checked."""
     _kids(root, "FileHeader", "ParameterDeclarations", "VariableDeclarations", "CatalogLocations", "RoadNetwork",
           "Entities", "Storyboard")
     _kids_header(root.find("FileHeader"))

@@ -267,3 +267,40 @@ def test_runs_spread_over_the_nodes_take_their_inputs_through_ray_and_a_lost_nod
     rows = pq.read_table(out / "results.parquet").to_pylist()
     assert [r["job_id"] for r in rows] == [j.job_id for j in jobs] and {r["status"] for r in rows} == {"ok"}
     shutil.rmtree(tmp_path / "in")
+
+
+def test_an_ncap_run_on_the_node_local_copy_of_its_inputs_is_the_run_on_the_originals(tmp_path, monkeypatch):
+    """The vendored CPNCO packed (scenario, catalogs, road), its originals removed, the bundle unpacked into a
+    node cache and run there as a Ray task would (no cluster needed: the bundle is handed over directly): the
+    record and the run's JSON files are those of a run on the originals, paths included."""
+    from twin.scenarios.ncap.sweep import _execute_shipped, _Shipped, execute, ncap_run, pack_inputs
+    ncap = tmp_path / "ncap"
+    for sub in ("OpenSCENARIO", "OpenDRIVE"):
+        shutil.copytree(REPO / "assets" / "ncap" / sub, ncap / sub)
+    scenario = ncap / "OpenSCENARIO" / "NCAP" / "CA-FC_2026" / "CPNCO.xosc"
+    job = Job({"Ego_speed_kph": "20"}, {"scenario_file": str(scenario),
+                                        "models": {"detector": "coco-ssdlite", "box3d": None}})
+    bundle, rewrites = pack_inputs(ncap_run, [job])
+    assert bundle.root == str(ncap.resolve())
+    assert rewrites == [{"scenario_file": "OpenSCENARIO/NCAP/CA-FC_2026/CPNCO.xosc"}]      # no weights file
+    assert {"OpenSCENARIO/NCAP/Catalogs/Pedestrians/Pedestrians.xosc",
+            "OpenDRIVE/NCAP/StraightRoad_NCAP_noRoadmarks.xodr"} <= set(bundle.files)
+    direct = execute(ncap_run, job, tmp_path / "runs")
+    assert direct["status"] == "ok", direct
+    shutil.rmtree(ncap)
+    monkeypatch.setenv(sweep.INPUT_CACHE_ENV, str(tmp_path / "cache"))
+    monkeypatch.setattr(sweep, "apply_thread_budget", lambda threads: None)      # this process keeps its own
+    record, files = _execute_shipped(1, ncap_run, job, _Shipped(bundle.digest, bundle.root, (bundle,), rewrites[0]))
+    assert (tmp_path / "cache" / "inputs" / bundle.digest / rewrites[0]["scenario_file"]).is_file()
+    assert not list((tmp_path / "cache" / "runs").iterdir())
+
+    def same(a: dict, b: dict) -> None:
+        strip = {"wall_s", "wall_time_s"}
+        assert {k: v for k, v in a.items() if k not in strip} == {k: v for k, v in b.items() if k not in strip}
+
+    same(record, direct)
+    assert record["metrics"]["scenario_file"] == direct["metrics"]["scenario_file"] == job.kwargs["scenario_file"]
+    folder = tmp_path / "runs" / job.job_id
+    assert set(files) == {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()}
+    for name in ("metrics.json", "verdict.json"):
+        same(json.loads(files[name]), json.loads((folder / name).read_text()))
