@@ -177,6 +177,63 @@ def test_each_worker_gets_its_share_of_the_cores_as_its_thread_budget(tmp_path):
     assert split_cores(2, cores=2) == 1 and split_cores(2, cores=5) == 2 and split_cores(3, cores=2) == 1
 
 
+# ------------------------------------------------------------------------------------------------ Ray: files and addresses
+def test_loopback_addresses_are_told_from_others():
+    from twin.scenarios.ncap.sweep import _loopback_host
+    assert _loopback_host("127.0.0.1:6379") == "127.0.0.1" and _loopback_host("localhost:6379") == "127.0.0.1"
+    assert _loopback_host("127.0.0.5:6379") == "127.0.0.5" and _loopback_host("[::1]:6379") == "::1"
+    assert _loopback_host("LOCALHOST") == "127.0.0.1" and _loopback_host("::1") == "::1"
+    for other in ("192.0.2.2:6379", "10.0.0.1:6379", "auto", "head.example:6379", "ray://127.0.0.1:10001", ""):
+        assert _loopback_host(other) is None, other
+
+
+def test_input_files_are_packed_once_with_what_they_reference(tmp_path):
+    from tests.twin.scenarios.ncap.sweep_toy import node_run
+    from twin.scenarios.ncap.sweep import bundle_digest, pack_inputs
+    (tmp_path / "in" / "sub").mkdir(parents=True)
+    (tmp_path / "in" / "main.txt").write_text("sub/ref.txt\n")
+    (tmp_path / "in" / "sub" / "ref.txt").write_text("x\n")
+    (tmp_path / "in" / "other.txt").write_text("\n")
+    jobs = [Job({"i": 0}, {"data": str(tmp_path / "in" / "main.txt")}),
+            Job({"i": 1}, {"data": str(tmp_path / "in" / "other.txt")}),
+            Job({"i": 2}, {"data": str(tmp_path / "missing.txt")})]          # passed on unchanged
+    bundle, rewrites = pack_inputs(node_run, jobs)
+    assert bundle.root == str(tmp_path / "in") and sorted(bundle.files) == ["main.txt", "other.txt", "sub/ref.txt"]
+    assert rewrites == [{"data": "main.txt"}, {"data": "other.txt"}, {}]
+    assert bundle.files["sub/ref.txt"] == b"x\n" and bundle.digest == bundle_digest(dict(reversed(bundle.files.items())))
+    assert pack_inputs(node_run, jobs[1:])[0].digest != bundle.digest
+    assert pack_inputs(toy_run, toy_jobs(2)) == (None, [{}, {}])                # no declaration: nothing shipped
+
+
+def test_the_ncap_run_ships_its_scenario_catalogs_road_and_weights_files(tmp_path):
+    from twin.scenarios.ncap.sweep import ncap_run, pack_inputs
+    weights = tmp_path / "w.onnx"
+    weights.write_bytes(b"not really weights")
+    job = Job({"Ego_speed_kph": "20"}, {"scenario_file": str(NCAP / "CPNCO.xosc"),
+                                        "models": {"detector": str(weights), "box3d": None}})
+    bundle, (rewrite,) = pack_inputs(ncap_run, [job])
+    files = set(bundle.files)
+    assert {rewrite["scenario_file"], rewrite["models.detector"]} <= files and len(rewrite) == 2
+    assert any(f.endswith("Catalogs/Pedestrians/Pedestrians.xosc") for f in files)
+    assert any(f.endswith(".xodr") for f in files) and bundle.files[rewrite["models.detector"]] == weights.read_bytes()
+
+
+def test_a_run_folder_sent_back_is_written_atomically_and_cannot_climb_out(tmp_path):
+    from twin.scenarios.ncap.sweep import _safe_rel, _store
+    job = Job({"i": 0})
+    record = {"job_id": job.job_id, "status": "ok", "wall_s": 0.1}
+    assert _store(tmp_path / "runs", job, record, {"result.json": b"{}", "a/b.txt": b"b"}) is record
+    assert (tmp_path / "runs" / job.job_id / "a" / "b.txt").read_bytes() == b"b"
+    for bad in ("../x", "/etc/x", "a/../../x", ""):
+        with pytest.raises(ValueError):
+            _safe_rel(bad)
+    (tmp_path / "taken").mkdir()
+    (tmp_path / "taken" / job.job_id).mkdir()
+    (tmp_path / "taken" / job.job_id / "notes.txt").write_text("x\n")           # not a run folder: kept
+    refused = _store(tmp_path / "taken", job, record, {"result.json": b"{}"})
+    assert refused["status"] == "error" and refused["error"]["type"] == "OutputError"
+
+
 # ------------------------------------------------------------------------------------------------ refusals
 def test_bad_arguments_are_refused_before_any_work(tmp_path):
     jobs = toy_jobs(2)
