@@ -177,7 +177,7 @@ def test_each_worker_gets_its_share_of_the_cores_as_its_thread_budget(tmp_path):
     assert split_cores(2, cores=2) == 1 and split_cores(2, cores=5) == 2 and split_cores(3, cores=2) == 1
 
 
-# ------------------------------------------------------------------------------------------------ Ray: files and addresses
+# ------------------------------------------------------------------------------------------------ Ray: files, addresses
 def test_loopback_addresses_are_told_from_others():
     from twin.scenarios.ncap.sweep import _loopback_host
     assert _loopback_host("127.0.0.1:6379") == "127.0.0.1" and _loopback_host("localhost:6379") == "127.0.0.1"
@@ -200,7 +200,8 @@ def test_input_files_are_packed_once_with_what_they_reference(tmp_path):
     bundle, rewrites = pack_inputs(node_run, jobs)
     assert bundle.root == str(tmp_path / "in") and sorted(bundle.files) == ["main.txt", "other.txt", "sub/ref.txt"]
     assert rewrites == [{"data": "main.txt"}, {"data": "other.txt"}, {}]
-    assert bundle.files["sub/ref.txt"] == b"x\n" and bundle.digest == bundle_digest(dict(reversed(bundle.files.items())))
+    assert bundle.files["sub/ref.txt"] == b"x\n"
+    assert bundle.digest == bundle_digest(dict(reversed(bundle.files.items())))             # order-free
     assert pack_inputs(node_run, jobs[1:])[0].digest != bundle.digest
     assert pack_inputs(toy_run, toy_jobs(2)) == (None, [{}, {}])                # no declaration: nothing shipped
 
