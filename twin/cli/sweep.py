@@ -15,6 +15,9 @@ PERCEPTIONS = ("truth", "noisy", "camera")
 """Range sources of a run (camera: the roof camera through the perception pipeline)."""
 WORKERS_MAX = 512
 """Most runs at a time."""
+THREADS_PER_RUN_MAX = 1024
+"""Largest ``--threads-per-run``: :data:`perception.threads.MAX_THREADS` (not imported here: ``--help`` loads no
+domain module)."""
 
 
 @click.command("sweep")
@@ -27,7 +30,11 @@ WORKERS_MAX = 512
               help="local: a process pool on this machine; ray: Ray tasks (a local loopback-only cluster, or the "
                    "one at --ray-address).")
 @click.option("--ray-address", type=Text("a Ray cluster address (auto, or host:port)"), default=None,
-              help="Join this running Ray cluster (auto, or host:port) instead of starting a local one.")
+              help="Join this running Ray cluster (auto, or host:port) instead of starting a local one; the "
+                   "inputs travel to its nodes and the run folders back through Ray (docs/ray_cluster.md).")
+@click.option("--threads-per-run", type=Bounded(1, THREADS_PER_RUN_MAX, integer=True), default=None,
+              help="Threads of each run (torch, onnxruntime, OpenMP, the rasterizer) and CPUs of each Ray task. "
+                   "Default: this machine's cores split over --workers; 1 with --ray-address.")
 @click.option("--no-aeb", is_flag=True, help="The driver holds the speed throughout: no emergency braking.")
 @seed_option("Seed of every run's noisy perception.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on stderr.")
@@ -41,7 +48,7 @@ WORKERS_MAX = 512
 @click.argument("variation", type=InputPath(suffixes=(".xosc",)), metavar="VARIATION")
 def sweep(variation: Path, perception: str, workers: int, backend: str, ray_address: str | None, no_aeb: bool,
           seed: int, no_progress: bool, no_grade: bool, controller: str | None, out: Path, no_vru: bool = False,
-          **model_opts) -> None:
+          threads_per_run: int | None = None, **model_opts) -> None:
     """Run every concrete scenario of the ParameterValueDistribution VARIATION (an .xosc file)."""
     if ray_address is not None and backend != "ray":
         refuse(f"--ray-address {ray_address!r} applies to --backend ray only")
@@ -56,7 +63,7 @@ def sweep(variation: Path, perception: str, workers: int, backend: str, ray_addr
         refuse(f"VARIATION {str(variation)!r}: {' '.join(str(err).split())}")
     if not var.combinations:
         refuse(f"VARIATION {str(variation)!r}: no parameter combinations")
-    from twin.scenarios.ncap.sweep import Job, ncap_run, run_sweep
+    from twin.scenarios.ncap.sweep import ClusterError, Job, ncap_run, run_sweep
     kwargs = {"scenario_file": str(var.scenario_file), "perception": perception, "aeb": not no_aeb, "seed": seed}
     if controller is not None:   # only when given, so the job ids (hashes of the kwargs) of default sweeps stay
         kwargs["controller"] = controller
@@ -68,8 +75,14 @@ def sweep(variation: Path, perception: str, workers: int, backend: str, ray_addr
     if no_vru:                   # likewise
         kwargs["vru"] = False
     jobs = [Job(combo, kwargs) for combo in var.combinations]
-    res = run_sweep(jobs, ncap_run, out, workers=workers, backend=backend, ray_address=ray_address,
-                    progress=not no_progress, meta=meta)
+    try:
+        res = run_sweep(jobs, ncap_run, out, workers=workers, backend=backend, ray_address=ray_address,
+                        progress=not no_progress, meta=meta, threads_per_run=threads_per_run)
+    except ClusterError as err:
+        given = "" if threads_per_run is not None else " (the default with --ray-address)"
+        fix = f"give at most {int(err.largest)}" if err.largest >= 1 else "start a node with CPUs first"
+        refuse(f"--threads-per-run {err.threads}{given}: no alive node of the Ray cluster at --ray-address has "
+               f"that many CPUs (the largest has {err.largest:g}); {fix}")
     click.echo(f"{len(jobs)} runs of {var.scenario_file.name}: {res.n_ok} ok, {res.n_error} errors "
                f"({res.ran} run now, {res.skipped} kept from before); written {out}/results.parquet, results.csv")
     if not no_grade and res.n_ok:

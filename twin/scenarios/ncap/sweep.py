@@ -734,15 +734,31 @@ def _ray_init(workers: int, ray_address: Optional[str], threads: int = 1) -> boo
     return True
 
 
+class ClusterError(ValueError):
+    """The Ray cluster cannot run the sweep as asked: ``threads_per_run`` exceeds every alive node's CPUs.
+
+    Attributes
+    ----------
+    threads : int
+        The thread budget (``num_cpus``) of a run.
+    largest : float
+        The CPU count of the cluster's largest alive node (0 without any).
+    """
+
+    def __init__(self, threads: int, largest: float, nodes: int) -> None:
+        self.threads, self.largest = threads, largest
+        super().__init__(f"threads_per_run={threads} exceeds the CPUs of every node of the Ray cluster (the "
+                         f"largest of its {nodes} alive nodes has {largest:g}): a run of {threads} threads could "
+                         f"never be scheduled")
+
+
 def _check_cluster_cpus(threads: int) -> None:
     """Refuse a thread budget that no alive node of the Ray cluster can give (its tasks would wait forever)."""
     import ray
     cpus = [float(n.get("Resources", {}).get("CPU", 0.0)) for n in ray.nodes() if n.get("Alive")]
     largest = max(cpus, default=0.0)
     if threads > largest:
-        raise ValueError(f"threads_per_run={threads} exceeds the CPUs of every node of the Ray cluster (the "
-                         f"largest of its {len(cpus)} alive nodes has {largest:g}): a run of {threads} threads "
-                         f"could never be scheduled; give at most {largest:g}")
+        raise ClusterError(threads, largest, len(cpus))
 
 
 def _run_ray(run_fn, jobs, todo, runs_dir, workers, threads, ray_address=None) -> Iterator[tuple[int, dict]]:
@@ -978,8 +994,11 @@ def run_sweep(jobs: Sequence[Job], run_fn: Callable[..., Mapping[str, Any]], out
     Raises
     ------
     ValueError
-        For an unknown backend, ``workers < 1``, a ``ray_address`` with the local backend, two jobs with the
-        same id, or (Ray) a ``threads_per_run`` larger than every alive node's CPU count.
+        For an unknown backend, ``workers < 1``, a ``ray_address`` with the local backend, or two jobs with
+        the same id.
+    ClusterError
+        (a ValueError) With Ray, for a ``threads_per_run`` larger than every alive node's CPU count, once the
+        cluster is joined (``out`` is then a sweep folder without new runs).
     twin.artifacts.OutputError
         When ``out`` is refused.
     """
@@ -1061,4 +1080,4 @@ def previous_meta(out: Path) -> Optional[dict]:
 
 __all__ = ["Job", "SweepResult", "previous_meta", "run_sweep", "ncap_run", "execute", "load_record", "record_row", "rows_table", "write_tables",
            "prepare_out", "BACKENDS", "InputFiles", "InputBundle", "declare_inputs", "pack_inputs", "bundle_digest",
-           "cache_root", "INPUT_CACHE_ENV"]
+           "cache_root", "INPUT_CACHE_ENV", "ClusterError"]

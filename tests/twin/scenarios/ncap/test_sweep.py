@@ -279,6 +279,9 @@ def _snapshot(root: Path) -> list:
     (["--workers", "1.5"], "--workers"),
     (["--backend", "dask"], "--backend"),
     (["--ray-address", "127.0.0.1:6379"], "--ray-address"),          # needs --backend ray
+    (["--threads-per-run", "0"], "--threads-per-run"),
+    (["--threads-per-run", "1.5"], "--threads-per-run"),
+    (["--threads-per-run", "2000"], "--threads-per-run"),
     (["--perception", "lidar"], "--perception"),
     (["--seed", "-1"], "--seed"),
     (["--out", "unrelated"], "--out"),
@@ -305,6 +308,12 @@ def test_sweep_command_refuses_bad_input_in_one_line_with_exit_2(tmp_path, monke
     assert res.exit_code == 2, res.output
     assert err and "\n" not in err and option in err and "Traceback" not in err, err
     assert _snapshot(tmp_path) == before
+
+
+def test_threads_per_run_has_the_thread_budgets_range():
+    from perception.threads import MAX_THREADS
+    from twin.cli.sweep import THREADS_PER_RUN_MAX
+    assert THREADS_PER_RUN_MAX == MAX_THREADS
 
 
 def test_sweep_command_runs_a_variation_and_resumes_it(tmp_path):
