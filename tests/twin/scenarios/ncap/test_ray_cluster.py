@@ -163,6 +163,25 @@ def test_a_thread_budget_no_node_can_give_is_refused(cluster, tmp_path, linux_ra
                   progress=False)
     assert not ray.is_initialized()
     assert not list((tmp_path / "s" / "runs").iterdir())
+    # the command line: one line naming the option, exit 2
+    from click.testing import CliRunner
+
+    from twin.cli import main
+    scenario = REPO / "assets" / "ncap" / "OpenSCENARIO" / "NCAP" / "CA-FC_2026" / "CPNCO.xosc"
+    variation = tmp_path / "one.xosc"
+    variation.write_text(
+        '<?xml version="1.0" encoding="utf-8"?>\n<OpenSCENARIO>'
+        '<FileHeader revMajor="1" revMinor="3" date="2026-01-01T00:00:00" description="test" author="test"/>'
+        f'<ParameterValueDistribution><ScenarioFile filepath="{scenario}"/><Deterministic>'
+        '<DeterministicSingleParameterDistribution parameterName="Ego_speed_kph"><DistributionSet>'
+        '<Element value="20"/></DistributionSet></DeterministicSingleParameterDistribution></Deterministic>'
+        '</ParameterValueDistribution></OpenSCENARIO>\n')
+    res = CliRunner().invoke(main, ["scenario", "sweep", str(variation), "--backend", "ray", "--ray-address",
+                                    cluster.address, "--threads-per-run", "2", "--no-progress",
+                                    "--out", str(tmp_path / "cli")], catch_exceptions=False)
+    err = res.stderr.strip()
+    assert res.exit_code == 2 and "\n" not in err and "--threads-per-run 2" in err and "has 1" in err, res.output
+    assert not ray.is_initialized()
 
 
 def test_runs_spread_over_the_nodes_take_their_inputs_through_ray_and_a_lost_node_is_resumed(
