@@ -615,7 +615,8 @@ def _pool_init(threads: int) -> None:
 
 
 def _execute_with_budget(threads: int, run_fn, job: Job, runs_dir: Path) -> dict:
-    """:func:`execute` after giving this process ``threads`` threads (a Ray task's body; its ``num_cpus``)."""
+    """:func:`execute` after giving this process ``threads`` threads, into a ``runs_dir`` this process can
+    write (the Ray tasks of a sweep use :func:`_execute_shipped`, which needs no path of the head's)."""
     apply_thread_budget(threads)
     return execute(run_fn, job, runs_dir)
 
