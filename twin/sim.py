@@ -18,7 +18,9 @@ from controllers.dbw import DbwCommand
 from twin.actors import Pedestrians, Props
 from twin.scene.compose import CAR_PREFIX, SceneSpec, build_scene
 from twin.vehicle.actuation import DbwActuation
-from twin.vehicle.step import N_STATE_FIELDS, read_state, vehicle_step
+from twin.mjc import step_entry_points
+from twin.vehicle import step as vstep
+from twin.vehicle.step import N_STATE_FIELDS, read_state_table, run_steps, step_table, vehicle_step
 from twin.vehicle.state import VehicleState
 from twin.vehicle.spec import STEERING_RATIO, WHEELS, VehicleSpec
 from twin.vehicle.tire import D_FZ, N_DIAG, SurfaceParams, cornering_stiffness_n_per_rad, kernel_params, surface
@@ -95,6 +97,7 @@ class Twin:
         self._state_view = VehicleState(self._state)
         self._state_ix = np.array([self._chassis, self._mount_site, self._bumper_site, self._com_adr,
                                    *self._spin_dofs], dtype=np.int64)
+        self._table = self._make_table()
         self._run = self._make_stepper()
         self.pedestrians = Pedestrians(m, self.data, config.scene.pedestrian_specs(),
                                        config.scene.road.surface_height_m)
@@ -145,8 +148,38 @@ class Twin:
         road_wheel = cmd.steering_wheel_angle_rad / STEERING_RATIO
         self.data.ctrl[self._steer_act] = road_wheel
 
+    def _make_table(self) -> np.ndarray:
+        """The step table (:func:`twin.vehicle.step.step_table`) of this twin's arrays, bound once.
+
+        ``self._table_arrays`` keeps every array the table points into alive with the twin.
+        """
+        m, d = self.model, self.data
+        act = self.actuation
+        self._table_arrays = {
+            vstep.T_SENSORDATA: self._sd, vstep.T_SENSOR_ADR: self._sensor_adr,
+            vstep.T_SPIN_INERTIA: self._spin_inertia, vstep.T_PARAMS: self._params,
+            vstep.T_WHEEL_BODIES: self._wheel_bodies, vstep.T_SPIN_DOFS: self._spin_dofs,
+            vstep.T_ACT_STATE: act.state, vstep.T_RING: act.ring, vstep.T_ACT_PARAMS: act.params,
+            vstep.T_BRAKE_NM: act.brake_nm, vstep.T_DRIVE_NM: act.drive_nm, vstep.T_XFRC: self._xfrc,
+            vstep.T_QFRC: self._qfrc, vstep.T_DIAG: self.diag, vstep.T_XPOS: d.xpos, vstep.T_XMAT: d.xmat,
+            vstep.T_SITE_XPOS: d.site_xpos, vstep.T_QVEL: d.qvel, vstep.T_STATE_IX: self._state_ix,
+            vstep.T_STATE: self._state}
+        step1, step2 = step_entry_points() or (0, 0)
+        return step_table(self._table_arrays, step1, step2, m._address, d._address, self._chassis, self._com_adr)
+
     def _make_stepper(self):
-        """A closure running ``n`` physics steps with everything it touches bound to locals."""
+        """A closure running ``n`` physics steps.
+
+        The steps run in one compiled loop (:func:`twin.vehicle.step.run_steps`: MuJoCo's C step halves called
+        by address, see :mod:`twin.mjc`); where the library's entry points are not found, in a Python loop
+        through the bindings. Both make the same C calls in the same order: the same results.
+        """
+        table = self._table
+        if table[vstep.T_STEP1] and table[vstep.T_STEP2]:
+            def run(n: int) -> None:
+                run_steps(n, table)
+            return run
+
         m, d = self.model, self.data
         step1, step2, kernel = mujoco.mj_step1, mujoco.mj_step2, vehicle_step
         act = self.actuation
@@ -154,12 +187,12 @@ class Twin:
                 self._chassis, self._com_adr, act.state, act.ring, act.params, act.brake_nm, act.drive_nm,
                 self._xfrc, self._qfrc, self.diag)
 
-        def run(n: int) -> None:
+        def run_python(n: int) -> None:
             for _ in range(n):
                 step1(m, d)
                 kernel(*args)
                 step2(m, d)
-        return run
+        return run_python
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` physics steps."""
@@ -171,15 +204,13 @@ class Twin:
 
         The array is reused: copy it to keep a value past the next call.
         """
-        d = self.data
-        read_state(d.xpos, d.xmat, d.site_xpos, d.qvel, self._sd, self._state_ix, self._state)
+        read_state_table(self._table)
         return self._state
 
     def state(self) -> VehicleState:
         """The car's state as a named view (:class:`~twin.vehicle.state.VehicleState`) of :meth:`read_state`'s
         array: reused by the next read (``.copy()`` keeps it)."""
-        d = self.data
-        read_state(d.xpos, d.xmat, d.site_xpos, d.qvel, self._sd, self._state_ix, self._state)
+        read_state_table(self._table)
         return self._state_view
 
     # ----------------------------------------------------------------------------- state
