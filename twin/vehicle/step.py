@@ -15,7 +15,7 @@ import numpy as np
 
 from twin.mjc import call_model_data, float64_at, int64_at
 from twin.vehicle.actuation import N_ACT_PARAMS, N_STATE, advance_actuators
-from twin.vehicle.tire import N_DIAG, N_PARAMS, corner_kernel
+from twin.vehicle.tire import N_DIAG, N_PARAMS, corner_forces, corner_kernel
 
 # fields of the state vector filled by :func:`read_state`
 (ST_CHASSIS_X, ST_CHASSIS_Y, ST_YAW, ST_PITCH, ST_SPEED, ST_MOUNT_X, ST_MOUNT_Y, ST_BUMPER_X,
@@ -125,7 +125,8 @@ def _i64(t, slot):
 
 @numba.njit(cache=True, nogil=True)
 def run_steps(n, t):
-    """``n`` physics steps, each ``mj_step1`` → :func:`vehicle_step` → ``mj_step2``, in one compiled loop.
+    """``n`` physics steps, each ``mj_step1`` → :func:`vehicle_step` → ``mj_step2``, in one compiled loop (the
+    tire diagnostics are written at the last step only: what :func:`vehicle_step` leaves there after ``n`` steps).
 
     ``t`` is a :func:`step_table` with MuJoCo's step functions. The GIL is released meanwhile, as the bindings'
     ``mj_step`` does.
@@ -146,10 +147,12 @@ def run_steps(n, t):
     diag = _f64_rows(t, T_DIAG, N_DIAG)
     chassis, com_adr = t[T_CHASSIS], t[T_COM_ADR]
     step1, step2, model, data = t[T_STEP1], t[T_STEP2], t[T_MODEL], t[T_DATA]
-    for _ in range(n):
+    for i in range(n):
         call_model_data(step1, model, data)
-        vehicle_step(sensordata, sensor_adr, spin_inertia, p, wheel_bodies, spin_dofs, chassis, com_adr,
-                     act_state, ring, ap, brake_nm, drive_nm, xfrc, qfrc, diag)
+        # vehicle_step, with the tire diagnostics of the batch's last step only
+        advance_actuators(act_state, ring, ap, sensordata[com_adr], brake_nm, drive_nm)
+        corner_forces(sensordata, sensor_adr, spin_inertia, drive_nm, brake_nm, p, wheel_bodies, spin_dofs,
+                      chassis, com_adr, xfrc, qfrc, diag, i == n - 1)
         call_model_data(step2, model, data)
 
 

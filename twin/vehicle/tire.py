@@ -130,17 +130,13 @@ N_DIAG = 7
 
 
 @numba.njit(cache=True, inline="always")
-def _mf(s, b, c, e):
-    bs = b * s
-    return math.sin(c * math.atan(bs - e * (bs - math.atan(bs))))
-
-
-@numba.njit(cache=True, inline="always")
-def _mf_slope(s, b, c, e):
+def _mf_with_slope(s, b, c, e):
+    """The normalised pure-slip force F0/D at slip ``s`` (:func:`magic_formula`) and its slope d(F0/D)/ds."""
     bs = b * s
     phi = bs - e * (bs - math.atan(bs))
+    c_atan_phi = c * math.atan(phi)
     dphi = b - e * (b - b / (1.0 + bs * bs))
-    return math.cos(c * math.atan(phi)) * c / (1.0 + phi * phi) * dphi
+    return math.sin(c_atan_phi), math.cos(c_atan_phi) * c / (1.0 + phi * phi) * dphi
 
 
 @numba.njit(cache=True)
@@ -151,6 +147,15 @@ def corner_kernel(sensordata, sensor_adr, spin_inertia, drive_nm, brake_nm, p,
     ``sensor_adr[i] = (hub_pos, hub_vel, heading, spin_rate, normal_load)`` sensordata addresses.
     ``drive_nm`` and ``brake_nm`` are per-wheel drive torque and brake torque capacity (N·m).
     """
+    corner_forces(sensordata, sensor_adr, spin_inertia, drive_nm, brake_nm, p, wheel_bodies, spin_dofs,
+                  chassis_body, com_vel_adr, xfrc, qfrc, diag, True)
+
+
+@numba.njit(cache=True, inline="always")
+def corner_forces(sensordata, sensor_adr, spin_inertia, drive_nm, brake_nm, p,
+                  wheel_bodies, spin_dofs, chassis_body, com_vel_adr, xfrc, qfrc, diag, with_diag):
+    """:func:`corner_kernel`; the diagnostics ``diag`` are written only when ``with_diag`` is true (a batch of
+    steps needs them of its last step only: each step overwrites them, and nothing reads them in between)."""
     r = p[P_RADIUS]
     dt = p[P_DT]
     b, c, e, kp = p[P_B], p[P_C], p[P_E], p[P_KP]
@@ -181,11 +186,11 @@ def corner_kernel(sensordata, sensor_adr, spin_inertia, drive_nm, brake_nm, p,
         rho = math.sqrt(kn * kn + an * an)
         if rho > 1e-12:
             s = rho * kp
-            f = _mf(s, b, c, e)
+            f, slope = _mf_with_slope(s, b, c, e)
             fx0 = d * f * kn / rho
             fy = -d * f * an / rho
             share = (kn / rho) ** 2
-            dfdk = d * (_mf_slope(s, b, c, e) * share + f / s * (1.0 - share))
+            dfdk = d * (slope * share + f / s * (1.0 - share))
         else:
             fx0 = 0.0
             fy = 0.0
@@ -219,13 +224,14 @@ def corner_kernel(sensordata, sensor_adr, spin_inertia, drive_nm, brake_nm, p,
         xfrc[body, 4] = -r * fxw
         xfrc[body, 5] = 0.0
         qfrc[spin_dofs[i]] = drive_nm[i] + t_c
-        diag[i, D_FX] = fx
-        diag[i, D_FY] = fy
-        diag[i, D_FZ] = fz
-        diag[i, D_KAPPA] = kappa
-        diag[i, D_ALPHA] = math.atan(sy)
-        diag[i, D_OMEGA] = omega
-        diag[i, D_BRAKE] = -t_c if t_c < 0.0 else t_c
+        if with_diag:
+            diag[i, D_FX] = fx
+            diag[i, D_FY] = fy
+            diag[i, D_FZ] = fz
+            diag[i, D_KAPPA] = kappa
+            diag[i, D_ALPHA] = math.atan(sy)
+            diag[i, D_OMEGA] = omega
+            diag[i, D_BRAKE] = -t_c if t_c < 0.0 else t_c
     # aerodynamic drag on the whole car, horizontal, at the chassis centre of mass
     vx_c = sensordata[com_vel_adr]
     vy_c = sensordata[com_vel_adr + 1]
