@@ -10,6 +10,9 @@ from dataclasses import dataclass
 
 from controllers.dbw import CmdType, PedalCommand, throttle_pedal_from_fraction
 
+_RELEASED = PedalCommand()
+"""A released pedal (commands are immutable: one instance serves every tick)."""
+
 
 @dataclass(frozen=True)
 class DriverParams:
@@ -44,7 +47,7 @@ class SpeedHoldDriver:
     def update(self, speed_mps: float, dt_s: float) -> PedalCommand:
         """Throttle PEDAL command for this tick."""
         if not self.active:
-            return PedalCommand()
+            return _RELEASED
         err = self.target - speed_mps
         p = self.params
         self._integral = min(max(self._integral + p.ki_per_m * err * dt_s, 0.0), 1.0)

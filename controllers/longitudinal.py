@@ -30,6 +30,9 @@ from controllers.dbw import (
     brake_pedal_from_torque,
 )
 
+_RELEASED = PedalCommand()
+"""A released pedal (commands are immutable: one instance serves every tick)."""
+
 
 @dataclass(frozen=True)
 class RangeMeasurement:
@@ -207,12 +210,12 @@ class LongitudinalPD:
             torque = max(torque, cfg.hold_torque_nm)
         braking = torque > 0.0
         if not braking:
-            brake = PedalCommand()
+            brake = _RELEASED
         elif cfg.output == "torque":
             brake = PedalCommand(CmdType.TORQUE, torque)
         else:
             brake = PedalCommand(CmdType.PEDAL, brake_pedal_from_torque(torque))
-        throttle = PedalCommand()
+        throttle = _RELEASED
         if not cfg.brake_only and force > 0.0:
             throttle = PedalCommand(CmdType.PERCENT, min(force / cfg.max_drive_force_n, 1.0))
         return LongitudinalOutput(DbwCommand(brake=brake, throttle=throttle), error, reference,

@@ -155,26 +155,29 @@ def run_loop(twin, rates: Rates, task: Task, duration_s: float) -> LoopResult:
     physics_s = 0.0
     n = 0
     reason = "timeout"
+    # the hooks and the twin's methods, looked up once (the loop's own cost is per trace tick)
+    sense, act, record, end = task.sense, task.act, task.record, task.end
+    step, read_state, clock = twin.step, twin.state, time.perf_counter
     try:
-        state = twin.state()
+        state = read_state()
         while True:
             t = twin.time_s
-            task.sense(t, state)
+            sense(t, state)
             if n % per_control == 0:
-                task.act(t, state)
+                act(t, state)
             if width:
-                rows[n] = task.record(t, state)
+                rows[n] = record(t, state)
             n += 1
-            why = task.end(t, state)
+            why = end(t, state)
             if why is not None:
                 reason = why
                 break
             if n >= n_max:
                 break
-            p0 = time.perf_counter()
-            twin.step(steps)
-            physics_s += time.perf_counter() - p0
-            state = twin.state()
+            p0 = clock()
+            step(steps)
+            physics_s += clock() - p0
+            state = read_state()
     finally:
         task.close()
     return LoopResult(rows[:n], reason, n, physics_s, time.perf_counter() - wall0)

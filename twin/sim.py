@@ -85,6 +85,7 @@ class Twin:
         """Forward offset of the body outline's centre from the chassis origin, m."""
         self._steer_act = np.array([m.actuator(f"{p}steer_{w}").id for w in ("fl", "fr")], dtype=np.int64)
         self._steer_qpos = np.array([m.joint(f"{p}steer_{w}").qposadr[0] for w in ("fl", "fr")], dtype=np.int64)
+        self._steer_act_ids = tuple(int(a) for a in self._steer_act)
         veh = config.vehicle
         self.wheel_radius_m = veh.tire.radius_m
         self._params = kernel_params(self.surface, veh.tire, veh.aero.drag_coeff_n_s2_m2, self.dt, config.ideal)
@@ -93,6 +94,7 @@ class Twin:
         self._sd = self.data.sensordata
         self._xfrc = self.data.xfrc_applied
         self._qfrc = self.data.qfrc_applied
+        self._ctrl = self.data.ctrl
         self._state = np.zeros(N_STATE_FIELDS)
         self._state_view = VehicleState(self._state)
         self._state_ix = np.array([self._chassis, self._mount_site, self._bumper_site, self._com_adr,
@@ -146,7 +148,9 @@ class Twin:
         """Latch a DBW command (brake, throttle, steering) until the next one."""
         self.actuation.command(cmd)
         road_wheel = cmd.steering_wheel_angle_rad / STEERING_RATIO
-        self.data.ctrl[self._steer_act] = road_wheel
+        ctrl = self._ctrl
+        for a in self._steer_act_ids:
+            ctrl[a] = road_wheel
 
     def _make_table(self) -> np.ndarray:
         """The step table (:func:`twin.vehicle.step.step_table`) of this twin's arrays, bound once.

@@ -20,6 +20,18 @@ from controllers.plugin import make_longitudinal
 from controllers.driver import SpeedHoldDriver
 
 
+def _same_float(a: float, b: float) -> bool:
+    return type(a) is float and type(b) is float and a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+def _is_command(cmd: DbwCommand, brake, throttle, steering_wheel_angle_rad: float) -> bool:
+    """Whether ``cmd`` equals, field for field and bit for bit, ``DbwCommand(brake=brake, throttle=throttle,
+    steering_wheel_angle_rad=steering_wheel_angle_rad)`` (so it can stand in for that new command)."""
+    return (type(cmd) is DbwCommand and cmd.brake is brake and cmd.throttle is throttle and cmd.enable is True
+            and _same_float(cmd.steering_wheel_angle_rad, steering_wheel_angle_rad)
+            and _same_float(cmd.steering_rate_rad_s, 0.0))
+
+
 class OdometryRange:
     """Pedestrian range = start distance − ∫ speed dt (trapezoidal, from the reported speed).
 
@@ -106,6 +118,9 @@ class BrakeTestController:
             self.driver.release()
             if self.onset_s is None:
                 self.onset_s = time_s
+        cmd = out.command
         throttle = (self.driver.update(speed_mps, self.cfg.control_period_s) if self.driver.active
-                    else out.command.throttle)
-        return DbwCommand(brake=out.command.brake, throttle=throttle, steering_wheel_angle_rad=steering_wheel_angle_rad)
+                    else cmd.throttle)
+        if _is_command(cmd, cmd.brake, throttle, steering_wheel_angle_rad):
+            return cmd                    # commands are immutable: the controller's own serves
+        return DbwCommand(brake=cmd.brake, throttle=throttle, steering_wheel_angle_rad=steering_wheel_angle_rad)

@@ -56,6 +56,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
+from controllers.dbw.command import brake_torque_request_nm
 from perception.detection.realism import MIN_BOX_HEIGHT_PX
 
 DRIVER_HOLD_BRAKE_NM = 0.0
@@ -335,7 +336,6 @@ class FalseActivationMonitor:
     def control(self, time_s: float, command, conflict_frame_s: Optional[float] = None) -> None:
         """One control tick's command (a :class:`~controllers.dbw.DbwCommand`); ``conflict_frame_s``: the stamp of
         the camera frame whose conflict the controller got this tick (None: none, or not a camera run)."""
-        from controllers.dbw import brake_torque_request_nm
         demand = float(brake_torque_request_nm(command.brake))
         self.peak_demand_nm = max(self.peak_demand_nm, demand)
         if self.onset_s is None and demand > DRIVER_HOLD_BRAKE_NM:
