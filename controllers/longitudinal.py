@@ -55,6 +55,16 @@ class RangeMeasurement:
     variance_m2: Optional[float] = None
     range_rate_mps: Optional[float] = None
 
+    def __init__(self, distance_m: float, stamp_s: float, variance_m2: Optional[float] = None,
+                 range_rate_mps: Optional[float] = None) -> None:
+        # what the frozen dataclass's generated __init__ does (one object.__setattr__ per field), at a third of
+        # its cost: a range source builds one per control tick
+        fields_ = self.__dict__
+        fields_["distance_m"] = distance_m
+        fields_["stamp_s"] = stamp_s
+        fields_["variance_m2"] = variance_m2
+        fields_["range_rate_mps"] = range_rate_mps
+
 
 @dataclass(frozen=True)
 class LongitudinalConfig:
@@ -133,6 +143,17 @@ class LongitudinalOutput:
     force_n: float
     brake_torque_nm: float
     braking: bool
+
+    def __init__(self, command: DbwCommand, error_m: float, reference_speed_mps: float, force_n: float,
+                 brake_torque_nm: float, braking: bool) -> None:
+        # the generated __init__'s work, cheaper (see RangeMeasurement.__init__): one per control tick
+        fields_ = self.__dict__
+        fields_["command"] = command
+        fields_["error_m"] = error_m
+        fields_["reference_speed_mps"] = reference_speed_mps
+        fields_["force_n"] = force_n
+        fields_["brake_torque_nm"] = brake_torque_nm
+        fields_["braking"] = braking
 
 
 @dataclass

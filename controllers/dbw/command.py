@@ -119,6 +119,14 @@ class PedalCommand:
     cmd_type: CmdType = CmdType.NONE
     value: float = 0.0
 
+    def __init__(self, cmd_type: CmdType = CmdType.NONE, value: float = 0.0) -> None:
+        # what the frozen dataclass's generated __init__ does (one object.__setattr__ per field), at a third of
+        # its cost: commands are built every control tick
+        fields_ = self.__dict__
+        fields_["cmd_type"] = cmd_type
+        fields_["value"] = value
+        self.__post_init__()
+
     def __post_init__(self) -> None:
         if not isinstance(self.cmd_type, CmdType):
             raise DbwInputError(f"cmd_type={self.cmd_type!r} is not one of {[c.name for c in CmdType]}")
@@ -126,6 +134,9 @@ class PedalCommand:
             _check("value (torque_nm)", self.value, 0.0, BRAKE_TORQUE_MAX_NM)
         else:
             _check("value (fraction)", self.value, 0.0, 1.0)
+
+
+_RELEASED = PedalCommand()
 
 
 @dataclass(frozen=True)
@@ -146,11 +157,22 @@ class DbwCommand:
         Request the DBW system to be enabled.
     """
 
-    brake: PedalCommand = PedalCommand()
-    throttle: PedalCommand = PedalCommand()
+    brake: PedalCommand = _RELEASED
+    throttle: PedalCommand = _RELEASED
     steering_wheel_angle_rad: float = 0.0
     steering_rate_rad_s: float = 0.0
     enable: bool = True
+
+    def __init__(self, brake: PedalCommand = _RELEASED, throttle: PedalCommand = _RELEASED,
+                 steering_wheel_angle_rad: float = 0.0, steering_rate_rad_s: float = 0.0, enable: bool = True) -> None:
+        # the generated __init__'s work, cheaper (see PedalCommand.__init__); the defaults are the fields'
+        fields_ = self.__dict__
+        fields_["brake"] = brake
+        fields_["throttle"] = throttle
+        fields_["steering_wheel_angle_rad"] = steering_wheel_angle_rad
+        fields_["steering_rate_rad_s"] = steering_rate_rad_s
+        fields_["enable"] = enable
+        self.__post_init__()
 
     def __post_init__(self) -> None:
         if self.throttle.cmd_type == CmdType.TORQUE:

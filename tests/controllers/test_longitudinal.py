@@ -79,3 +79,19 @@ def test_tracked_range_is_predicted_forward_with_its_rate_and_raw_range_is_held(
     assert LongitudinalPD().update(raw, 8.0, time_s=1.1).error_m == pytest.approx(at_frame)
     off = LongitudinalPD(LongitudinalConfig(predict_with_rate=False))
     assert off.update(tracked, 8.0, time_s=1.1).error_m == pytest.approx(at_frame)
+
+
+def test_hand_written_inits_take_the_fields_in_order_with_their_defaults():
+    import dataclasses
+    import inspect
+
+    from controllers.longitudinal import LongitudinalOutput
+    for cls in (RangeMeasurement, LongitudinalOutput):
+        params = [(p.name, p.default) for p in list(inspect.signature(cls.__init__).parameters.values())[1:]]
+        fields = [(f.name, inspect.Parameter.empty if f.default is dataclasses.MISSING else f.default)
+                  for f in dataclasses.fields(cls)]
+        assert params == fields, cls
+    m = RangeMeasurement(3.0, 1.0)
+    assert (m.variance_m2, m.range_rate_mps) == (None, None) and m == RangeMeasurement(3.0, 1.0, None, None)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.distance_m = 2.0

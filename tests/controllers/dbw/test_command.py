@@ -66,3 +66,26 @@ def test_throttle_torque_and_steering_limits_rejected():
     with pytest.raises(DbwInputError, match="steering_wheel_angle_rad"):
         DbwCommand(steering_wheel_angle_rad=12.0)
     assert np.isfinite(DbwCommand(steering_wheel_angle_rad=-9.6).steering_wheel_angle_rad)
+
+
+def _init_matches_fields(cls) -> bool:
+    import dataclasses
+    import inspect
+    params = [(p.name, p.default) for p in list(inspect.signature(cls.__init__).parameters.values())[1:]]
+    fields = [(f.name, inspect.Parameter.empty if f.default is dataclasses.MISSING else f.default)
+              for f in dataclasses.fields(cls)]
+    return params == fields
+
+
+def test_hand_written_inits_take_the_fields_in_order_with_their_defaults_and_still_validate():
+    import dataclasses
+    import pickle
+    for cls in (PedalCommand, DbwCommand):
+        assert _init_matches_fields(cls), cls
+    cmd = DbwCommand(brake=PedalCommand(CmdType.PEDAL, 0.2), steering_wheel_angle_rad=0.5)
+    assert cmd == pickle.loads(pickle.dumps(cmd)) and hash(cmd) == hash(dataclasses.replace(cmd))
+    assert DbwCommand() == DbwCommand(PedalCommand(), PedalCommand(), 0.0, 0.0, True)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cmd.enable = False
+    with pytest.raises(DbwInputError, match="steering_wheel_angle_rad"):
+        dataclasses.replace(cmd, steering_wheel_angle_rad=12.0)
