@@ -6,6 +6,7 @@ found by name; per-step work reads and writes MuJoCo's arrays in bulk.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -180,9 +181,7 @@ class Twin:
         """
         table = self._table
         if table[vstep.T_STEP1] and table[vstep.T_STEP2]:
-            def run(n: int) -> None:
-                run_steps(n, table)
-            return run
+            return functools.partial(run_steps, table)
 
         m, d = self.model, self.data
         step1, step2, kernel = mujoco.mj_step1, mujoco.mj_step2, vehicle_step

@@ -124,7 +124,7 @@ def _i64(t, slot):
 
 
 @numba.njit(cache=True, nogil=True)
-def run_steps(n, t):
+def run_steps(t, n):
     """``n`` physics steps, each ``mj_step1`` → :func:`vehicle_step` → ``mj_step2``, in one compiled loop (the
     tire diagnostics are written at the last step only: what :func:`vehicle_step` leaves there after ``n`` steps).
 
