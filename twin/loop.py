@@ -15,6 +15,9 @@ One tick, in this order::
     reason = task.end(t, state)       # end conditions; a string ends the run
     twin.step(steps_per_trace)        # unless the run ended or the trace is full
 
+A twin with ``step_state(n)`` (:meth:`twin.sim.Twin.step_state`) does the step and the next tick's state read
+in one call.
+
 This is dm_control's task hooks (``before_step`` / ``after_step``) and highway-env's act / step split,
 reduced to what a braking or lane run needs. End conditions shared by several runs are small callables
 here (:class:`Standstill`, :func:`passed`).
@@ -120,7 +123,7 @@ class LoopResult:
     ticks: int
     """Trace ticks run (rows of ``trace``)."""
     physics_wall_s: float
-    """Wall-clock seconds spent in physics steps."""
+    """Wall-clock seconds spent in physics steps (with the state read that follows each batch)."""
     wall_s: float
     """Wall-clock seconds of the whole loop."""
 
@@ -155,9 +158,17 @@ def run_loop(twin, rates: Rates, task: Task, duration_s: float) -> LoopResult:
     physics_s = 0.0
     n = 0
     reason = "timeout"
-    # the hooks and the twin's methods, looked up once (the loop's own cost is per trace tick)
+    # the hooks and the twin's methods, looked up once (the loop's own cost is per trace tick); a twin with
+    # ``step_state(n)`` (step, then the state, in one call: twin.sim.Twin) is stepped with it
     sense, act, record, end = task.sense, task.act, task.record, task.end
-    step, read_state, clock = twin.step, twin.state, time.perf_counter
+    read_state, clock = twin.state, time.perf_counter
+    step_state = getattr(twin, "step_state", None)
+    if step_state is None:
+        step = twin.step
+
+        def step_state(n: int):
+            step(n)
+            return read_state()
     try:
         state = read_state()
         while True:
@@ -175,9 +186,8 @@ def run_loop(twin, rates: Rates, task: Task, duration_s: float) -> LoopResult:
             if n >= n_max:
                 break
             p0 = clock()
-            step(steps)
+            state = step_state(steps)
             physics_s += clock() - p0
-            state = read_state()
     finally:
         task.close()
     return LoopResult(rows[:n], reason, n, physics_s, time.perf_counter() - wall0)

@@ -21,7 +21,8 @@ from twin.scene.compose import CAR_PREFIX, SceneSpec, build_scene
 from twin.vehicle.actuation import DbwActuation
 from twin.mjc import step_entry_points
 from twin.vehicle import step as vstep
-from twin.vehicle.step import N_STATE_FIELDS, read_state_table, run_steps, step_table, vehicle_step
+from twin.vehicle.step import (N_STATE_FIELDS, read_state_table, run_steps, run_steps_read_state, step_table,
+                               vehicle_step)
 from twin.vehicle.state import VehicleState
 from twin.vehicle.spec import STEERING_RATIO, WHEELS, VehicleSpec
 from twin.vehicle.tire import D_FZ, N_DIAG, SurfaceParams, cornering_stiffness_n_per_rad, kernel_params, surface
@@ -181,7 +182,9 @@ class Twin:
         """
         table = self._table
         if table[vstep.T_STEP1] and table[vstep.T_STEP2]:
+            self._run_read = functools.partial(run_steps_read_state, table)
             return functools.partial(run_steps, table)
+        self._run_read = None
 
         m, d = self.model, self.data
         step1, step2, kernel = mujoco.mj_step1, mujoco.mj_step2, vehicle_step
@@ -201,6 +204,16 @@ class Twin:
         """Advance ``n`` physics steps."""
         self._run(n)
         self.time_s += n * self.dt
+
+    def step_state(self, n: int = 1) -> VehicleState:
+        """:meth:`step` then :meth:`state`, in one compiled call where the compiled loop runs (the run loop's
+        tick)."""
+        if self._run_read is None:
+            self.step(n)
+            return self.state()
+        self._run_read(n)
+        self.time_s += n * self.dt
+        return self._state_view
 
     def read_state(self) -> np.ndarray:
         """Pose, speed, site positions and wheel spin rates in one array (fields ``twin.vehicle.step.ST_*``).

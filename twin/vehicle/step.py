@@ -156,6 +156,13 @@ def run_steps(t, n):
         call_model_data(step2, model, data)
 
 
+@numba.njit(cache=True, nogil=True)
+def run_steps_read_state(t, n):
+    """:func:`run_steps` then :func:`read_state_table`, in one call (a run loop's tick: step, then read)."""
+    run_steps(t, n)
+    read_state_table(t)
+
+
 @numba.njit(cache=True)
 def read_state_table(t):
     """:func:`read_state` on the arrays of a :func:`step_table` ``t``."""
