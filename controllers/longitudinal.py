@@ -30,6 +30,9 @@ from controllers.dbw import (
     brake_pedal_from_torque,
 )
 
+_RELEASED = PedalCommand()
+"""A released pedal (commands are immutable: one instance serves every tick)."""
+
 
 @dataclass(frozen=True)
 class RangeMeasurement:
@@ -51,6 +54,16 @@ class RangeMeasurement:
     stamp_s: float
     variance_m2: Optional[float] = None
     range_rate_mps: Optional[float] = None
+
+    def __init__(self, distance_m: float, stamp_s: float, variance_m2: Optional[float] = None,
+                 range_rate_mps: Optional[float] = None) -> None:
+        # what the frozen dataclass's generated __init__ does (one object.__setattr__ per field), at a third of
+        # its cost: a range source builds one per control tick
+        fields_ = self.__dict__
+        fields_["distance_m"] = distance_m
+        fields_["stamp_s"] = stamp_s
+        fields_["variance_m2"] = variance_m2
+        fields_["range_rate_mps"] = range_rate_mps
 
 
 @dataclass(frozen=True)
@@ -131,6 +144,17 @@ class LongitudinalOutput:
     brake_torque_nm: float
     braking: bool
 
+    def __init__(self, command: DbwCommand, error_m: float, reference_speed_mps: float, force_n: float,
+                 brake_torque_nm: float, braking: bool) -> None:
+        # the generated __init__'s work, cheaper (see RangeMeasurement.__init__): one per control tick
+        fields_ = self.__dict__
+        fields_["command"] = command
+        fields_["error_m"] = error_m
+        fields_["reference_speed_mps"] = reference_speed_mps
+        fields_["force_n"] = force_n
+        fields_["brake_torque_nm"] = brake_torque_nm
+        fields_["braking"] = braking
+
 
 @dataclass
 class LongitudinalPD:
@@ -207,12 +231,12 @@ class LongitudinalPD:
             torque = max(torque, cfg.hold_torque_nm)
         braking = torque > 0.0
         if not braking:
-            brake = PedalCommand()
+            brake = _RELEASED
         elif cfg.output == "torque":
             brake = PedalCommand(CmdType.TORQUE, torque)
         else:
             brake = PedalCommand(CmdType.PEDAL, brake_pedal_from_torque(torque))
-        throttle = PedalCommand()
+        throttle = _RELEASED
         if not cfg.brake_only and force > 0.0:
             throttle = PedalCommand(CmdType.PERCENT, min(force / cfg.max_drive_force_n, 1.0))
         return LongitudinalOutput(DbwCommand(brake=brake, throttle=throttle), error, reference,
