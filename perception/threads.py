@@ -29,7 +29,8 @@ import os
 THREADS_ENV = "MKZ_TWIN_THREADS"
 """Environment variable holding the process's thread budget (an integer ≥ 1); unset: every usable core."""
 LIBRARY_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "LP_NUM_THREADS")
-"""Environment variables of the numeric libraries and Mesa llvmpipe set by :func:`apply_thread_budget`."""
+"""Environment variables of the numeric libraries and Mesa llvmpipe set by :func:`apply_thread_budget` (which
+also sets ``OMP_WAIT_POLICY=PASSIVE`` unless the user set it: OpenMP threads sleep, not spin, between regions)."""
 MAX_THREADS = 1024
 """Largest budget accepted."""
 
@@ -103,6 +104,11 @@ def apply_thread_budget(threads: int) -> dict:
     env = {THREADS_ENV: str(threads), "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads),
            "OPENBLAS_NUM_THREADS": str(threads), "LP_NUM_THREADS": str(threads if threads > 1 else 0)}
     os.environ.update(env)
+    # OpenMP's threads spin after each parallel region unless told to sleep: torch's 3D-box network then keeps
+    # both cores busy between its layers, and the renderer and detector wait for them (measured: a camera run's
+    # 3D-box stage 5 ms a frame on an idle machine, 120-180 ms with one other busy process). A user's own
+    # setting is kept.
+    env["OMP_WAIT_POLICY"] = os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     torch_threads = interop = None
     if "torch" in sys.modules:
         import torch
