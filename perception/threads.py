@@ -80,6 +80,27 @@ def thread_budget() -> int:
     return usable_cpus()
 
 
+def default_thread_env() -> dict:
+    """Fill in the libraries' thread variables that are not set, from :func:`thread_budget` (a single run).
+
+    Unlike :func:`apply_thread_budget` this keeps every variable the user (or a sweep worker) set, and loads
+    nothing. The twin calls it right before MuJoCo is first imported (:func:`twin.gl.prepare_gl`), so a single
+    run's renderer, OpenMP and the BLAS libraries size their pools to the cores the process may use (taskset, a
+    container's CPU set), not to the machine's.
+
+    Returns
+    -------
+    dict
+        The variables this call set (name → value).
+    """
+    n = thread_budget()
+    wanted = {"OMP_NUM_THREADS": str(n), "MKL_NUM_THREADS": str(n), "OPENBLAS_NUM_THREADS": str(n),
+              "LP_NUM_THREADS": str(n if n > 1 else 0), "OMP_WAIT_POLICY": "PASSIVE"}
+    done = {k: v for k, v in wanted.items() if k not in os.environ}
+    os.environ.update(done)
+    return done
+
+
 def apply_thread_budget(threads: int) -> dict:
     """Give this process ``threads`` threads: set the environment and resize the pools already loaded.
 
@@ -125,4 +146,4 @@ def apply_thread_budget(threads: int) -> dict:
     return {"threads": threads, "env": env, "torch_threads": torch_threads, "torch_interop_threads": interop}
 
 
-__all__ = ["THREADS_ENV", "LIBRARY_ENV", "apply_thread_budget", "split_cores", "thread_budget", "usable_cpus"]
+__all__ = ["THREADS_ENV", "LIBRARY_ENV", "apply_thread_budget", "default_thread_env", "split_cores", "thread_budget", "usable_cpus"]

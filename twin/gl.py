@@ -1,6 +1,8 @@
 """The OpenGL back end and the load order it needs, applied right before MuJoCo or dm_control is imported.
 
-Three things must happen, in this order, before the first off-screen frame:
+Three things must happen, in this order, before the first off-screen frame (and, first of all, the thread
+variables of OpenMP, the BLAS libraries and llvmpipe not set by the user get this process's budget,
+:func:`perception.threads.default_thread_env`):
 
 1. ``MUJOCO_GL`` (and ``PYOPENGL_PLATFORM`` for ``egl``/``osmesa``) must be set. ``mujoco`` binds its
    ``GLContext`` class and ``dm_control`` its renderer from ``MUJOCO_GL`` *when they are imported*; with
@@ -58,6 +60,8 @@ def prepare_gl() -> str:
         backend = os.environ["MUJOCO_GL"]
         if backend in ("egl", "osmesa"):
             os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+        from perception.threads import default_thread_env
+        default_thread_env()          # the thread pools' sizes, before OpenMP, BLAS or llvmpipe load
         from perception.offline import preload_triton
         preload_triton()
         _prepared = True

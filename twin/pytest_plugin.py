@@ -8,6 +8,12 @@ Fixtures
     one concrete run of an OpenSCENARIO file (or a one-combination variation file) with the parameters
     given as keywords, e.g. ``twin_scenario("assets/ncap/…/CPNA.xosc", Ego_speed_kph=40)``. Relative
     paths resolve against the test's own folder first, then the pytest root.
+``twin_lane``
+    A callable ``twin_lane(maneuver="keep", lateral_controller=None, **config) -> LaneResult``: one lateral run
+    (``twin lane``; ``config`` are :class:`~twin.scenarios.lane.LaneScenario` fields such as ``road="curved"``,
+    ``speed_mps=20``, ``perception="camera"``) with the paper's lateral controller or the factory
+    ``lateral_controller`` (``module:factory``, :mod:`controllers.lateral_plugin`). ``LaneResult.metrics`` is the
+    run's ``metrics.json`` content and ``passed`` its verdict; ``run`` the :class:`~twin.scenarios.lane.LaneRun`.
 ``twin_case``
     One combination of a variation file named by the test's marker (below); use it with
     ``twin_scenario(twin_case.scenario_file, **twin_case.params)``.
@@ -49,6 +55,19 @@ class ScenarioResult:
     def collision(self) -> bool:
         """Whether the car touched the pedestrian."""
         return bool(self.metrics.get("collision"))
+
+
+@dataclass(frozen=True)
+class LaneResult:
+    """What ``twin_lane`` returns: the run's metrics (as in ``metrics.json``) and the run itself."""
+
+    metrics: dict
+    run: object = None
+
+    @property
+    def passed(self) -> bool:
+        """The run's verdict (``metrics["pass"]``: in the lane, inside the cones, settled)."""
+        return bool(self.metrics.get("pass"))
 
 
 @dataclass(frozen=True)
@@ -136,5 +155,18 @@ def twin_scenario(request):
                                perception=perception or default_perception, aeb=aeb, seed=seed,
                                models=None if choice.is_default else choice)
         return ScenarioResult(metrics, verdict_of(metrics))
+
+    return run
+
+
+@pytest.fixture
+def twin_lane():
+    """Run one lateral manoeuvre: ``twin_lane(maneuver="keep", lateral_controller=None, **config)``."""
+
+    def run(maneuver: str = "keep", lateral_controller: Optional[str] = None, **config) -> LaneResult:
+        from twin.scenarios.lane import LaneScenario, lane_metrics, run_lane
+        cfg = LaneScenario(maneuver=maneuver, lateral_controller=lateral_controller, **config)
+        result = run_lane(cfg)
+        return LaneResult(lane_metrics(result), result)
 
     return run

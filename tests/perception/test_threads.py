@@ -60,3 +60,15 @@ def test_the_shipped_detector_gives_bit_identical_outputs_with_one_thread_and_wi
     assert len(one) == len(two)
     for a, b in zip(one, two):
         assert a.shape == b.shape and a.size > 0 and np.array_equal(a, b)
+
+
+def test_a_single_run_fills_in_only_the_variables_nobody_set(monkeypatch):
+    from perception.threads import default_thread_env
+    for k in (THREADS_ENV, *LIBRARY_ENV, "OMP_WAIT_POLICY"):
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "7")                 # the user's own setting stays
+    done = default_thread_env()
+    n = str(usable_cpus())
+    assert os.environ["OMP_NUM_THREADS"] == "7" and "OMP_NUM_THREADS" not in done
+    assert os.environ["MKL_NUM_THREADS"] == n and os.environ["OMP_WAIT_POLICY"] == "PASSIVE"
+    assert default_thread_env() == {}                          # a second call sets nothing

@@ -71,10 +71,6 @@ def main() -> None:
 
     Every distance is in metres, speed in m/s, time in seconds, torque in N·m.
     """
-    # one run: the renderer, detector and numeric libraries size their pools to the cores this process may
-    # use (taskset, a container's CPU set), not to the machine's; a sweep splits them over its workers
-    from perception.threads import apply_thread_budget, thread_budget
-    apply_thread_budget(thread_budget())
 
 
 def _register() -> None:

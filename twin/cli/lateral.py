@@ -5,15 +5,15 @@ from pathlib import Path
 
 import click
 
-from twin.cli.options import (Bounded, Magnitude, check_curve_fits, config_errors, log_options, log_settings,
-                              out_dir_option, refuse, seed_option)
+from twin.cli.options import (Bounded, Magnitude, check_curve_fits, config_errors, lateral_controller_option,
+                              log_options, log_settings, out_dir_option, refuse, seed_option)
 
 LANE_FIELDS = {
     "maneuver": "--maneuver", "road": "--road", "radius_m": "--radius", "speed_mps": "--speed",
     "perception": "--perception", "duration_s": "--duration", "seed": "--seed", "step_m": "--step",
     "step_time_s": "--step-time", "initial_offset_m": "--initial-offset", "kp": "--kp", "kd": "--kd", "k_r": "--kr",
     "schedule": "--no-schedule", "max_lateral_accel_mps2": "--max-lateral-accel", "camera_hz": "--camera-hz",
-    "latency_s": "--latency",
+    "latency_s": "--latency", "lateral_controller": "--lateral-controller",
 }
 """LaneScenario (and LateralConfig) field → option."""
 
@@ -63,9 +63,11 @@ def _gain_options(f):
 @out_dir_option("Output folder (replaced atomically when the run completes).", default="runs/lane")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
 @click.option("--no-video", is_flag=True, help="Skip video.mp4 (roof camera, 10 Hz).")
+@lateral_controller_option
 @log_options()
 def lane(maneuver, road, radius, speed, perception, duration, seed, step_m, step_time, initial_offset, kp, kd, k_r,
-         no_schedule, max_lateral_accel, camera_hz, latency, out, no_plots, no_video, **log_opts) -> None:
+         no_schedule, max_lateral_accel, camera_hz, latency, out, no_plots, no_video, lateral_controller=None,
+         **log_opts) -> None:
     """One lateral-control run; writes metrics.json, trace.csv, lateral.png, path.png and video.mp4."""
     if maneuver != "keep" and road != "straight":
         refuse(f"--road {road}: --maneuver {maneuver} runs on a straight road only (curved: --maneuver keep)")
@@ -79,7 +81,8 @@ def lane(maneuver, road, radius, speed, perception, duration, seed, step_m, step
         cfg = LaneScenario(maneuver=maneuver, road=road, radius_m=radius, speed_mps=speed, perception=perception,
                            duration_s=duration, seed=seed, step_m=step_m, step_time_s=step_time,
                            initial_offset_m=initial_offset, kp=kp, kd=kd, k_r=k_r, schedule=not no_schedule,
-                           max_lateral_accel_mps2=max_lateral_accel, camera_hz=camera_hz, latency_s=latency)
+                           max_lateral_accel_mps2=max_lateral_accel, camera_hz=camera_hz, latency_s=latency,
+                           lateral_controller=lateral_controller)
     if cfg.road == "curved":
         check_curve_fits(lambda r: road_for(cfg.model_copy(update={"radius_m": r})), cfg.radius_m,
                          f"a {cfg.run_duration_s:g} s run at --speed {cfg.speed_mps:g} m/s")

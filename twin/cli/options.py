@@ -392,6 +392,13 @@ controller_option = click.option(
          "paper's nested PD].")
 """``--controller``: bring your own longitudinal controller (``twin brake``, ``twin scenario run|sweep``)."""
 
+lateral_controller_option = click.option(
+    "--lateral-controller", type=ControllerFactory(), default=None,
+    help="Lateral controller factory module:factory, called with the run's LateralConfig; its update(LateralInput) "
+         "returns a SteeringCommand, a DbwCommand or a steering-wheel angle in rad (controllers.lateral_plugin) "
+         "[default: the paper's nested lateral controller].")
+"""``--lateral-controller``: bring your own lateral controller (``twin lane``)."""
+
 
 class OverrideSpec(click.ParamType):
     """A scripted driver override ``KIND@START[:DURATION[:PEDAL]]`` (``twin.hil.ecu.OverrideEvent``)."""

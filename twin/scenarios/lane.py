@@ -18,7 +18,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from controllers.common import wrap_angle
 from controllers.dbw import DbwCommand
-from controllers.lateral import LateralConfig, LateralController, LateralMeasurement
+from controllers.lateral import LateralConfig, LateralMeasurement
+from controllers.lateral_plugin import PREVIEW_DISTANCES_M, lateral_input, make_lateral
 from controllers.dbw.controller_node import speed_hold_feedforward
 from controllers.driver import SpeedHoldDriver
 from twin.loop import Rates, Task, run_loop
@@ -87,6 +88,8 @@ class LaneScenario(BaseModel):
     timestep_s: float = Field(0.002, gt=0.0, le=0.01, description="physics step, s")
     control_period_s: float = Field(0.02, gt=0.0, le=0.2, description="controller period, s (DBW 50 Hz)")
     trace_period_s: float = Field(0.01, gt=0.0, le=0.02, description="trace sample period, s")
+    lateral_controller: Optional[str] = Field(None, description="a lateral controller factory module:factory "
+                                              "(controllers.lateral_plugin); None: the paper's nested controller")
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "LaneScenario":
@@ -189,6 +192,14 @@ class _TruthLane:
             return y - float(y_ref), wrap_angle(yaw - float(h_ref)), float(k_ref)
         return lane[1], lane[2], lane[3]
 
+    def preview(self, x: float, s: float, distances_m=PREVIEW_DISTANCES_M) -> tuple:
+        """Curvature of the path to follow at each distance ahead, 1/m (the course's, or the lane centre's)."""
+        if self.course is not None:
+            return tuple(float(self.course.reference(x + d)[2]) for d in distances_m)
+        road = self.road
+        k = road.curvature_1pm if road.kind == "curved" else 0.0
+        return tuple(k if (k and s + d > road.lead_in_m) else 0.0 for d in distances_m)
+
 
 class _LaneTask(Task):
     """The hooks of a lane run: path-relative pose each trace tick; measurement, lateral controller,
@@ -199,7 +210,7 @@ class _LaneTask(Task):
 
     columns = TRACE_COLUMNS
 
-    def __init__(self, cfg: LaneScenario, twin: Twin, truth: _TruthLane, ctl: LateralController,
+    def __init__(self, cfg: LaneScenario, twin: Twin, truth: _TruthLane, ctl,
                  driver: SpeedHoldDriver, camera, video: Optional["_Video"], recorder=None) -> None:
         self.cfg, self.twin, self.truth, self.ctl, self.driver = cfg, twin, truth, ctl, driver
         self.camera, self.video, self.recorder = camera, video, recorder
@@ -239,12 +250,17 @@ class _LaneTask(Task):
                 if est.valid:
                     self.last = LateralMeasurement(est.offset_m, est.heading_rad, est.curvature_1pm, est.stamp_s)
         if self.last is not None:
-            self.out = self.ctl.update(self.last, speed, r, self.target_m, time_s=time_s)
+            preview = None
+            if self.camera is None:
+                preview = self.truth.preview(state.chassis_x_m, self.s_m)
+            inp = lateral_input(self.last, time_s, speed, r, self.twin.steering_wheel_angle_rad, self.target_m,
+                                preview)
+            self.out = self.ctl.step(self.last, inp)
             steer = self.out.steering_wheel_angle_rad
         else:
             steer = 0.0
         cmd = DbwCommand(throttle=self.driver.update(speed, self.cfg.control_period_s), steering_wheel_angle_rad=steer,
-                         steering_rate_rad_s=self.ctl.config.max_steering_wheel_rate_rad_s)
+                         steering_rate_rad_s=self.ctl.rate_limit_rad_s)
         self.twin.command(cmd)
         if self.recorder is not None:
             self.recorder.control(time_s, speed, r, None, self.last, steer, None, cmd)
@@ -287,7 +303,7 @@ def run_lane(cfg: LaneScenario, twin: Optional[Twin] = None, video_path=None, re
     if cfg.maneuver == "double-lane-change":
         course = DoubleLaneChange(start_x_m=float(x0) + cfg.speed_mps * DLC_LEAD_S, centre_y_m=0.0)
     truth = _TruthLane(road, course, START_S_M)
-    ctl = LateralController(controller_config(cfg, twin))
+    ctl = make_lateral(controller_config(cfg, twin), cfg.lateral_controller)
     veh = twin.config.vehicle
     ff = speed_hold_feedforward(cfg.speed_mps, twin.total_mass_kg, twin.wheel_radius_m, veh.aero.drag_coeff_n_s2_m2,
                                 veh.tire.rolling_resistance, veh.powertrain.max_wheel_torque_nm)

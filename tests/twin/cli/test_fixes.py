@@ -197,7 +197,7 @@ def test_camera_run_lists_only_the_files_it_wrote(work, monkeypatch, no_video):
     import twin.scenarios.outputs as outputs
     monkeypatch.setattr(brake_cli, "camera_models", lambda o=None: (None, None))
 
-    def fake(cfg, out, plots, video, models):
+    def fake(cfg, out, plots, video, models, pipelined=None):
         out.mkdir()
         names = ["metrics.json", "trace.csv", "perception.csv", "timing.json"] + (["video.mp4"] if video else [])
         for n in names:

@@ -75,8 +75,9 @@ def _params(cmd: click.Command) -> dict:
 def test_the_braking_options_are_one_definition_shared_by_brake_and_hil():
     brake, hil = _params(main.commands["brake"]), _params(main.commands["hil"])
     # --realtime: twin brake's opt-in pacing (run logs, docs/logs.md); twin hil keeps its own --realtime/--no-realtime;
-    # the model options are one definition too (options.model_options) with a help prefix naming the modes
-    shared = [n for n in brake if n not in ("out", "realtime", "detector", "detector_class", "box3d")]
+    # the model options are one definition too (options.model_options) with a help prefix naming the modes;
+    # --camera-loop: twin brake's choice of camera loop (a HIL run keeps the default, auto)
+    shared = [n for n in brake if n not in ("out", "realtime", "detector", "detector_class", "box3d", "camera_loop")]
     assert len(shared) >= 20
     for name in shared:
         a, b = brake[name], hil[name]
