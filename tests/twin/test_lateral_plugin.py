@@ -122,3 +122,19 @@ def test_the_twin_lane_fixture_runs_a_foreign_and_the_project_controller(twin_la
     assert ours.passed and theirs.passed
     assert ours.metrics["rms_lateral_error_m"] != theirs.metrics["rms_lateral_error_m"]   # another controller ran
     assert theirs.run.config.lateral_controller == spec
+
+
+def test_twin_brake_keeps_the_lane_with_the_foreign_controller_and_refuses_it_without_lane_keeping(
+        tmp_path, monkeypatch):
+    from twin.cli import main
+    spec = _pure_pursuit_module(tmp_path, monkeypatch)
+    out = tmp_path / "b"
+    res = CliRunner().invoke(main, ["brake", "--lateral", "keep", "--road", "curved", "--lateral-controller", spec,
+                                    "--no-plots", "--out", str(out)], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    m = json.loads((out / "metrics.json").read_text())
+    assert not m["collision"] and m["lateral"]["max_lateral_error_m"] < 0.5
+    assert m["config"]["lateral_controller"] == spec
+    res = CliRunner().invoke(main, ["brake", "--lateral-controller", spec, "--out", str(tmp_path / "n")])
+    assert res.exit_code == 2 and "--lateral-controller" in res.output and "--lateral keep" in res.output
+    assert not (tmp_path / "n").exists()

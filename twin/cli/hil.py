@@ -11,7 +11,7 @@ from twin.cli.options import (LOG_SUFFIXES, SURFACES, Bounded, InputPath, Overri
                               out_dir_option, refuse, refuse_models_unless, typed_option)
 
 MIRROR_ONLY = ("pedestrian_distance", "perception", "seed", "pedestrian_in_path", "surface", "max_time",
-               "camera_hz", "latency", "fixed_latency", "no_video", "no_plots", "realtime")
+               "camera_hz", "latency", "fixed_latency", "no_video", "no_plots", "realtime", "lateral_controller")
 """``twin brake`` options (and ``--realtime``) that mean nothing in vehicle mode (the car and camera are real)."""
 VEHICLE_ONLY = ("video", "camera_device", "duration", "camera_lateral", "camera_height", "camera_pitch",
                 "camera_fovy", "perception_deadline")

@@ -397,7 +397,7 @@ lateral_controller_option = click.option(
     help="Lateral controller factory module:factory, called with the run's LateralConfig; its update(LateralInput) "
          "returns a SteeringCommand, a DbwCommand or a steering-wheel angle in rad (controllers.lateral_plugin) "
          "[default: the paper's nested lateral controller].")
-"""``--lateral-controller``: bring your own lateral controller (``twin lane``)."""
+"""``--lateral-controller``: bring your own lateral controller (``twin lane``, ``twin brake --lateral keep``)."""
 
 
 class OverrideSpec(click.ParamType):
@@ -581,7 +581,7 @@ BRAKE_FIELDS = {
     "pedestrian_in_path": "--pedestrian-in-path", "ideal": "--ideal", "surface": "--surface",
     "derivative": "--derivative", "max_time_s": "--max-time", "camera_hz": "--camera-hz", "latency": "--latency",
     "fixed_latency_s": "--fixed-latency", "tracker": "--no-tracker", "lateral": "--lateral", "road": "--road",
-    "radius_m": "--radius", "controller": "--controller",
+    "radius_m": "--radius", "controller": "--controller", "lateral_controller": "--lateral-controller",
 }
 """BrakeScenario field → option of ``twin brake`` (and ``twin hil --mode mirror``)."""
 
@@ -633,13 +633,14 @@ brake_scenario_options = _apply((
                  help="Curve radius with --road curved, m (20 ≤ |R| ≤ 5000; > 0 turns left). The curve starts "
                       "10 m ahead."),
     controller_option,
+    lateral_controller_option,
 ))
 """The options of a braking run, shared by ``twin brake`` and ``twin hil --mode mirror``."""
 
 BRAKE_OPTION_NAMES = ("speed", "pedestrian_distance", "stop_distance", "perception", "seed", "kp", "kd", "k_gain",
                       "pedestrian_in_path", "ideal", "surface", "derivative", "max_time", "no_plots", "camera_hz",
                       "latency", "fixed_latency", "no_tracker", "no_video", "lateral", "road", "radius",
-                      "controller")
+                      "controller", "lateral_controller")
 """Parameter names of :data:`brake_scenario_options`, in order."""
 
 
@@ -670,6 +671,8 @@ def brake_scenario(o: Mapping[str, object]):
         refuse("--no-tracker, --no-video and --latency apply to --perception camera only")
     if o["road"] == "curved" and o["lateral"] != "keep":
         refuse("--road curved needs --lateral keep: nothing else steers the car")
+    if o.get("lateral_controller") is not None and o["lateral"] != "keep":
+        refuse(f"--lateral-controller {o['lateral_controller']}: needs --lateral keep (nothing else steers the car)")
     from twin.scenarios.braking import BrakeScenario, scene_for
     with config_errors(BRAKE_FIELDS):
         cfg = BrakeScenario(
@@ -678,7 +681,7 @@ def brake_scenario(o: Mapping[str, object]):
             pedestrian_in_path=o["pedestrian_in_path"], ideal=o["ideal"], surface=o["surface"],
             derivative=o["derivative"], max_time_s=o["max_time"], camera_hz=o["camera_hz"], latency=o["latency"],
             fixed_latency_s=o["fixed_latency"], tracker=not o["no_tracker"], lateral=o["lateral"], road=o["road"],
-            radius_m=o["radius"], controller=o.get("controller"))
+            radius_m=o["radius"], controller=o.get("controller"), lateral_controller=o.get("lateral_controller"))
     if cfg.road == "curved":
         check_curve_fits(lambda r: scene_for(cfg.model_copy(update={"radius_m": r})).scene.road, cfg.radius_m,
                          f"a run with --pedestrian-distance {cfg.pedestrian_distance_m:g}")

@@ -32,7 +32,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from controllers.common import wrap_angle
 from controllers.dbw import CmdType, DbwCommand
 from controllers.dbw.controller_node import BrakeTestController, speed_hold_feedforward
-from controllers.lateral import LateralConfig, LateralController, LateralMeasurement
+from controllers.lateral import LateralConfig, LateralMeasurement
+from controllers.lateral_plugin import PREVIEW_DISTANCES_M, lateral_input, make_lateral
 from controllers.longitudinal import RangeMeasurement
 from twin.loop import STOPPED_SPEED_MPS, LoopResult, Rates, Standstill, Task, passed, run_loop
 from twin.scenarios.camera_loop import CameraLoop, camera_pedestrian
@@ -101,11 +102,15 @@ class BrakeScenario(BaseModel):
     radius_m: float = Field(150.0, description="curve radius (road curved), m; |R| ≥ 20, > 0 turns left")
     controller: Optional[str] = Field(None, description="longitudinal controller factory module:factory "
                                                         "(controllers.plugin); None: the paper's nested PD")
+    lateral_controller: Optional[str] = Field(None, description="lateral controller factory module:factory "
+                                              "(controllers.lateral_plugin; lateral='keep'); None: the paper's")
 
     @model_validator(mode="after")
     def _cross_checks(self) -> "BrakeScenario":
         if self.road == "curved" and self.lateral != "keep":
             raise ValueError("road='curved' needs lateral='keep' (--lateral keep): nothing else steers the car")
+        if self.lateral_controller is not None and self.lateral != "keep":
+            raise ValueError("lateral_controller needs lateral='keep' (--lateral keep): nothing else steers the car")
         if not 20.0 <= abs(self.radius_m) <= 5000.0:  # checked on a straight road too: one rule, one message
             raise ValueError(f"radius_m={self.radius_m}: allowed 20 ≤ |radius| ≤ 5000 m (sign: left > 0, right < 0)")
         if self.stop_distance_m >= self.pedestrian_distance_m:
@@ -273,14 +278,17 @@ class LaneKeeper:
     (:class:`~twin.record.recorder.Recorder`, set by the run; None: none) gets every new camera estimate.
     """
 
-    def __init__(self, twin: Twin, control_period_s: float, lane_camera=None, on_estimate=None) -> None:
+    def __init__(self, twin: Twin, control_period_s: float, lane_camera=None, on_estimate=None,
+                 lateral_controller: Optional[str] = None) -> None:
         self.twin = twin
         self.lane_camera, self.on_estimate = lane_camera, on_estimate
         self.measurement: Optional[LateralMeasurement] = None
         self._last_est = None
         self.road = twin.config.scene.road
         self.curved = self.road.kind == "curved"
-        self.ctl = LateralController(LateralConfig(vehicle=twin.bicycle_params(), control_period_s=control_period_s))
+        self.ctl = make_lateral(LateralConfig(vehicle=twin.bicycle_params(), control_period_s=control_period_s),
+                                lateral_controller)
+        self.s_m = 0.0
         self.offset_m = math.nan
         self.lane_yaw_rad = 0.0
         self.curvature_1pm = 0.0
@@ -291,6 +299,7 @@ class LaneKeeper:
         """The chassis' lane offset (m), the lane's heading (rad) and curvature (1/m) there."""
         road = self.road
         s_c, self.offset_m = road.to_road(state.chassis_x_m, state.chassis_y_m, s_hint_m)
+        self.s_m = s_c
         self.lane_yaw_rad = float(road.centre_pose(s_c)[2])
         self.curvature_1pm = road.curvature_1pm if (self.curved and s_c > road.lead_in_m) else 0.0
 
@@ -312,8 +321,13 @@ class LaneKeeper:
             self.measurement = LateralMeasurement(self.offset_m, wrap_angle(state.yaw_rad - self.lane_yaw_rad),
                                                   self.curvature_1pm, time_s)
         if speed >= LATERAL_HOLD_SPEED_MPS and self.measurement is not None:
-            self.steering_wheel_angle_rad = self.ctl.update(self.measurement, speed, self.twin.yaw_rate_rad_s,
-                                                            time_s=time_s).steering_wheel_angle_rad
+            preview = None
+            if self.lane_camera is None:          # the road ahead, exact
+                road, k = self.road, self.road.curvature_1pm if self.curved else 0.0
+                preview = tuple(k if (k and self.s_m + d > road.lead_in_m) else 0.0 for d in PREVIEW_DISTANCES_M)
+            inp = lateral_input(self.measurement, time_s, speed, self.twin.yaw_rate_rad_s,
+                                self.twin.steering_wheel_angle_rad, 0.0, preview)
+            self.steering_wheel_angle_rad = self.ctl.step(self.measurement, inp).steering_wheel_angle_rad
         return self.steering_wheel_angle_rad
 
 
@@ -465,12 +479,13 @@ def lane_keeper_for(cfg: BrakeScenario, twin: Twin, camera=None) -> Optional[Lan
     if cfg.lateral != "keep":
         return None
     if camera is None:
-        return LaneKeeper(twin, cfg.control_period_s)
+        return LaneKeeper(twin, cfg.control_period_s, lateral_controller=cfg.lateral_controller)
 
     def on_estimate(est) -> None:
         camera.lane_curvature_1pm = float(est.curvature_1pm)
 
-    return LaneKeeper(twin, cfg.control_period_s, lane_camera=camera.lane_camera(cfg.seed), on_estimate=on_estimate)
+    return LaneKeeper(twin, cfg.control_period_s, lane_camera=camera.lane_camera(cfg.seed), on_estimate=on_estimate,
+                      lateral_controller=cfg.lateral_controller)
 
 
 def brake_rates(cfg: BrakeScenario) -> Rates:
