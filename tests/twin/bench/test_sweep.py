@@ -35,7 +35,18 @@ def test_bench_sweep_refuses_bad_options(tmp_path, args, option):
 
 @pytest.mark.slow
 @pytest.mark.timeout(900)
-def test_bench_sweep_camera_times_camera_runs_and_the_physics_sweep_in_one_report(tmp_path):
+def test_bench_sweep_camera_times_camera_runs_and_the_physics_sweep_in_one_report(tmp_path, monkeypatch):
+    """The report's legs, budgets and figures. The jobs are the bench's own CPNA case with exact perception
+    (the same run function, a second each), so the test times the sweep machinery, not the camera; that a camera
+    run's table is the same pipelined and sequential, on 1 or 2 threads, is tests/twin/test_camera_pipeline.py's."""
+    import twin.bench.sweep as bench
+    real = bench.camera_jobs
+
+    def cheap(runs):
+        from twin.scenarios.ncap.sweep import Job
+        return [Job(j.params, {**j.kwargs, "perception": "truth"}, label=j.label) for j in real(runs)]
+
+    monkeypatch.setattr(bench, "camera_jobs", cheap)
     out = tmp_path / "bench.json"
     res = CliRunner().invoke(main, ["bench", "sweep", "--perception", "camera", "--camera-runs", "2", "--runs", "2",
                                     "--repeats", "1", "--no-ray", "--out", str(out)], catch_exceptions=False)
