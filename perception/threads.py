@@ -127,7 +127,7 @@ def apply_thread_budget(threads: int) -> dict:
     os.environ.update(env)
     # OpenMP's threads spin after each parallel region unless told to sleep: torch's 3D-box network then keeps
     # both cores busy between its layers, and the renderer and detector wait for them (measured: a camera run's
-    # 3D-box stage 5 ms a frame on an idle machine, 120-180 ms with one other busy process). A user's own
+    # 3D-box stage 5.5 ms a frame on an idle machine, 120-220 ms with one other busy process). A user's own
     # setting is kept.
     env["OMP_WAIT_POLICY"] = os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     torch_threads = interop = None
