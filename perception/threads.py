@@ -80,6 +80,12 @@ def thread_budget() -> int:
     return usable_cpus()
 
 
+def _library_env(threads: int) -> dict:
+    """:data:`LIBRARY_ENV` for a budget of ``threads`` (llvmpipe: 0 extra rasterizer threads for one)."""
+    return {"OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads), "OPENBLAS_NUM_THREADS": str(threads),
+            "LP_NUM_THREADS": str(threads if threads > 1 else 0)}
+
+
 def default_thread_env() -> dict:
     """Fill in the libraries' thread variables that are not set, from :func:`thread_budget` (a single run).
 
@@ -93,9 +99,7 @@ def default_thread_env() -> dict:
     dict
         The variables this call set (name → value).
     """
-    n = thread_budget()
-    wanted = {"OMP_NUM_THREADS": str(n), "MKL_NUM_THREADS": str(n), "OPENBLAS_NUM_THREADS": str(n),
-              "LP_NUM_THREADS": str(n if n > 1 else 0), "OMP_WAIT_POLICY": "PASSIVE"}
+    wanted = {**_library_env(thread_budget()), "OMP_WAIT_POLICY": "PASSIVE"}
     done = {k: v for k, v in wanted.items() if k not in os.environ}
     os.environ.update(done)
     return done
@@ -122,8 +126,7 @@ def apply_thread_budget(threads: int) -> dict:
     """
     import sys
     threads = _check(threads)
-    env = {THREADS_ENV: str(threads), "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads),
-           "OPENBLAS_NUM_THREADS": str(threads), "LP_NUM_THREADS": str(threads if threads > 1 else 0)}
+    env = {THREADS_ENV: str(threads), **_library_env(threads)}
     os.environ.update(env)
     # OpenMP's threads spin after each parallel region unless told to sleep: torch's 3D-box network then keeps
     # both cores busy between its layers, and the renderer and detector wait for them (measured: a camera run's

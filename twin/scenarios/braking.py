@@ -301,7 +301,7 @@ class LaneKeeper:
         s_c, self.offset_m = road.to_road(state.chassis_x_m, state.chassis_y_m, s_hint_m)
         self.s_m = s_c
         self.lane_yaw_rad = float(road.centre_pose(s_c)[2])
-        self.curvature_1pm = road.curvature_1pm if (self.curved and s_c > road.lead_in_m) else 0.0
+        self.curvature_1pm = road.curvature_at_1pm(s_c)
 
     def steer(self, time_s: float, state: VehicleState) -> float:
         """This control tick's steering-wheel angle, rad."""
@@ -323,8 +323,7 @@ class LaneKeeper:
         if speed >= LATERAL_HOLD_SPEED_MPS and self.measurement is not None:
             preview = None
             if self.lane_camera is None:          # the road ahead, exact
-                road, k = self.road, self.road.curvature_1pm if self.curved else 0.0
-                preview = tuple(k if (k and self.s_m + d > road.lead_in_m) else 0.0 for d in PREVIEW_DISTANCES_M)
+                preview = tuple(self.road.curvature_at_1pm(self.s_m + d) for d in PREVIEW_DISTANCES_M)
             inp = lateral_input(self.measurement, time_s, speed, self.twin.yaw_rate_rad_s,
                                 self.twin.steering_wheel_angle_rad, 0.0, preview)
             self.steering_wheel_angle_rad = self.ctl.step(self.measurement, inp).steering_wheel_angle_rad

@@ -180,7 +180,7 @@ class _TruthLane:
         s, lat = self.road.to_road(x, y, self.s_m)
         self.s_m = s
         _, _, h = self.road.centre_pose(s)
-        k = self.road.curvature_1pm if (self.road.kind == "curved" and s > self.road.lead_in_m) else 0.0
+        k = self.road.curvature_at_1pm(s)
         return s, lat, wrap_angle(yaw - float(h)), k
 
     def path(self, x: float, y: float, yaw: float, lane: tuple[float, float, float, float]
@@ -196,9 +196,7 @@ class _TruthLane:
         """Curvature of the path to follow at each distance ahead, 1/m (the course's, or the lane centre's)."""
         if self.course is not None:
             return tuple(float(self.course.reference(x + d)[2]) for d in distances_m)
-        road = self.road
-        k = road.curvature_1pm if road.kind == "curved" else 0.0
-        return tuple(k if (k and s + d > road.lead_in_m) else 0.0 for d in distances_m)
+        return tuple(self.road.curvature_at_1pm(s + d) for d in distances_m)
 
 
 class _LaneTask(Task):

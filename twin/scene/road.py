@@ -199,6 +199,10 @@ class RoadSpec:
         """Signed curvature of the curved part, 1/m (0 for straight roads)."""
         return 1.0 / self.radius_m if self.kind == "curved" else 0.0
 
+    def curvature_at_1pm(self, s_m: float) -> float:
+        """Curvature of the lane centre at arc length ``s_m``, 1/m: the curve's beyond the lead-in, else 0."""
+        return self.curvature_1pm if (self.kind == "curved" and s_m > self.lead_in_m) else 0.0
+
     def centre_pose(self, s_m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World (x, y, heading) of the ego-lane centre line at arc length ``s_m`` (array or scalar)."""
         s = np.asarray(s_m, dtype=float)
